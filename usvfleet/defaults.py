@@ -1,0 +1,49 @@
+"""Single registry of default values.
+
+Every tunable default of the project lives here, so that a scenario file, the
+CLI and the library agree on one number. Values are those of Section IV of the
+paper as fixed in ``shared/design/algorithm.md`` unless noted.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+DEFAULTS: dict[str, Any] = {
+    # time
+    "time.dt_s": 0.01,  # realistic autopilot rate
+    "time.duration_s": 40.0,
+    "seed": 0,
+    # leader path eta0(t) = [speed*t, amplitude*sin(rate*t)]
+    "leader.speed_mps": 1.0,
+    "leader.amplitude_m": 5.0,
+    "leader.rate_radps": 0.1,
+    "leader.radius_m": 20.0,
+    # guidance law and extended state observer (eq. 20-23)
+    "guidance.gain": (2.0, 2.0),  # O_i = K_i = diag{2, 2}
+    "guidance.beta": 0.01,  # beta_i = epsilon_i
+    "guidance.delta0_m": 0.1,  # Delta_0 of the error transformation (20)
+    "guidance.eso_p1": 200.0,
+    "guidance.eso_p2": 1.0e4,
+    # actuators (Assumption 1)
+    "actuators.surge_max_mps": 2.0,
+    "actuators.yaw_rate_max_radps": 2.0,
+    "actuators.sway_mps": 0.2,
+    # trigger (eq. 5, 8)
+    "trigger.omega": 0.1046,
+    "trigger.delta": 0.01,
+    "trigger.tau_max_s": 3.0,
+    # quantizer (eq. 4)
+    "quantizer.v0_mps": 3.0,
+    "quantizer.levels": 31,
+    # link emulator / fleet runtime
+    "fleet.router": "tcp/127.0.0.1:0",
+    "fleet.grace_s": 3.0,
+    "fleet.start_timeout_s": 30.0,
+    "fleet.step_timeout_s": 20.0,
+}
+
+
+def get(key: str) -> Any:
+    """Return the default registered under ``key`` (KeyError if unknown)."""
+    return DEFAULTS[key]
