@@ -1,0 +1,55 @@
+"""Virtual leader paths eta0(t) and their velocities (earth frame, m and m/s)."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Literal
+
+
+@dataclass(frozen=True)
+class LeaderPath:
+    """A closed-form leader path.
+
+    ``sine``:   eta0 = start + R(heading) [speed t, amplitude sin(rate t)] (paper: [t, 5 sin 0.1 t])
+    ``line``:   eta0 = start + speed t [cos heading, sin heading]
+    ``circle``: eta0 = start + radius [sin(w t), 1 - cos(w t)] rotated by heading, w = speed / radius
+    """
+
+    kind: Literal["sine", "line", "circle"] = "sine"
+    speed_mps: float = 1.0
+    amplitude_m: float = 5.0
+    rate_radps: float = 0.1
+    radius_m: float = 20.0
+    heading_rad: float = 0.0
+    start_m: tuple[float, float] = (0.0, 0.0)
+
+    def _local(self, t: float) -> tuple[float, float, float, float]:
+        if self.kind == "sine":
+            return (self.speed_mps * t, self.amplitude_m * math.sin(self.rate_radps * t),
+                    self.speed_mps, self.amplitude_m * self.rate_radps * math.cos(self.rate_radps * t))
+        if self.kind == "line":
+            return self.speed_mps * t, 0.0, self.speed_mps, 0.0
+        w = self.speed_mps / self.radius_m
+        return (self.radius_m * math.sin(w * t), self.radius_m * (1.0 - math.cos(w * t)),
+                self.speed_mps * math.cos(w * t), self.speed_mps * math.sin(w * t))
+
+    def state(self, t_s: float) -> tuple[float, float, float, float]:
+        """(x, y, vx, vy) of the leader at ``t_s``."""
+        lx, ly, lvx, lvy = self._local(t_s)
+        c, s = math.cos(self.heading_rad), math.sin(self.heading_rad)
+        return (self.start_m[0] + c * lx - s * ly, self.start_m[1] + s * lx + c * ly, c * lvx - s * lvy, s * lvx + c * lvy)
+
+    def position(self, t_s: float) -> tuple[float, float]:
+        x, y, _, _ = self.state(t_s)
+        return x, y
+
+    def velocity(self, t_s: float) -> tuple[float, float]:
+        _, _, vx, vy = self.state(t_s)
+        return vx, vy
+
+
+def from_config(cfg) -> LeaderPath:  # cfg: usvfleet.scenario.LeaderConfig
+    """Build a :class:`LeaderPath` from the scenario's ``[leader]`` section."""
+    return LeaderPath(kind=cfg.path, speed_mps=cfg.speed_mps, amplitude_m=cfg.amplitude_m, rate_radps=cfg.rate_radps,
+                      radius_m=cfg.radius_m, heading_rad=cfg.heading_rad, start_m=tuple(cfg.start_m))

@@ -1,0 +1,122 @@
+"""Recording of a run and the ``summary.json`` schema shared by every runtime.
+
+``summary.json`` (all lengths in m, times in s)::
+
+    scenario, runtime ("inproc" | "fleet"), duration_s, dt_s, seed, wall_s, steps,
+    clock, realtime_factor, vessel_ids,
+    "1" .. "N": {triggers, trigger_times_s, min_inter_event_s, tau_min_s,
+                 final_error_m, max_error_after_20s_m, messages_sent, bits_sent,
+                 malformed_rx},
+    leader: {messages_sent, bits_sent},
+    neighbor_distance_final_m: {"1-2": d, ...},
+    neighbor_distance_band_after_20s_m: [min, max],
+    network: {...}   (link-emulator counters; {} for ideal links without accounting)
+
+``timeseries.npz``: ``t`` (K,), ``positions`` (K,N,2), ``headings`` (K,N),
+``leader`` (K,2), ``commands`` (K,N,2) (u_r, r_r applied over [t_k, t_k+1)),
+``errors`` (K,N,2) = eta_i - eta_id - eta0, ``neighbor_distances`` (K,E),
+``edges`` (E,2), ``vessel_ids`` (N,), ``trigger_times_<id>`` per vessel.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+SETTLE_S = 20.0  # "after 20 s" metrics of the paper scenario
+
+
+class RunRecorder:
+    """Collects truth and events of one run; writes ``summary.json`` and ``timeseries.npz``."""
+
+    def __init__(self, n_vessels: int, n_steps: int, offsets_m: np.ndarray, edges: list[tuple[int, int]]) -> None:
+        k = n_steps + 1
+        self.n = n_vessels
+        self.t = np.zeros(k)
+        self.positions = np.zeros((k, n_vessels, 2))
+        self.headings = np.zeros((k, n_vessels))
+        self.leader = np.zeros((k, 2))
+        self.commands = np.zeros((k, n_vessels, 2))
+        self.offsets = np.asarray(offsets_m, dtype=float)
+        self.edges = list(edges)
+        self.rows = 0
+        self.trigger_times: dict[int, list[float]] = {i: [] for i in range(1, n_vessels + 1)}
+
+    def record(self, k: int, t_s: float, positions: np.ndarray, headings: np.ndarray, leader_xy, commands: np.ndarray) -> None:
+        self.t[k] = t_s
+        self.positions[k] = positions
+        self.headings[k] = headings
+        self.leader[k] = leader_xy
+        self.commands[k] = commands
+        self.rows = max(self.rows, k + 1)
+
+    def trigger(self, vid: int, t_s: float) -> None:
+        self.trigger_times[vid].append(t_s)
+
+    # ------------------------------------------------------------- derived
+    def errors(self) -> np.ndarray:
+        k = self.rows
+        return self.positions[:k] - self.offsets[None, :, :] - self.leader[:k, None, :]
+
+    def neighbor_distances(self) -> np.ndarray:
+        k = self.rows
+        if not self.edges:
+            return np.zeros((k, 0))
+        ii = np.array([i - 1 for i, _ in self.edges])
+        jj = np.array([j - 1 for _, j in self.edges])
+        return np.linalg.norm(self.positions[:k, ii] - self.positions[:k, jj], axis=-1)
+
+    def summary(self, **header: Any) -> dict[str, Any]:
+        """The shared summary schema (see module docstring); ``header`` fields come first."""
+        k = self.rows
+        t = self.t[:k]
+        err = np.linalg.norm(self.errors(), axis=-1)
+        late = t >= SETTLE_S - 1e-9
+        dist = self.neighbor_distances()
+        out: dict[str, Any] = dict(header)
+        out["vessel_ids"] = list(range(1, self.n + 1))
+        for i in range(1, self.n + 1):
+            tt = self.trigger_times[i]
+            iet = np.diff(tt) if len(tt) > 1 else np.array([])
+            out[str(i)] = {
+                "triggers": len(tt),
+                "trigger_times_s": [float(x) for x in tt],
+                "min_inter_event_s": float(iet.min()) if iet.size else None,
+                "final_error_m": float(err[-1, i - 1]),
+                "max_error_after_20s_m": float(err[late, i - 1].max()) if late.any() else None,
+            }
+        out["neighbor_distance_final_m"] = {f"{i}-{j}": float(dist[-1, e]) for e, (i, j) in enumerate(self.edges)}
+        out["neighbor_distance_band_after_20s_m"] = (
+            [float(dist[late].min()), float(dist[late].max())] if late.any() and dist.size else None
+        )
+        return out
+
+    def save(self, out_dir: Path, summary: dict[str, Any]) -> None:
+        out_dir.mkdir(parents=True, exist_ok=True)
+        k = self.rows
+        arrays = {
+            "t": self.t[:k], "positions": self.positions[:k], "headings": self.headings[:k], "leader": self.leader[:k],
+            "commands": self.commands[:k], "errors": self.errors(), "neighbor_distances": self.neighbor_distances(),
+            "edges": np.array(self.edges, dtype=int).reshape(-1, 2), "vessel_ids": np.arange(1, self.n + 1),
+        }
+        for i, tt in self.trigger_times.items():
+            arrays[f"trigger_times_{i}"] = np.array(tt)
+        np.savez_compressed(out_dir / "timeseries.npz", **arrays)
+        write_summary(out_dir / "summary.json", summary)
+
+
+def write_summary(path: Path, summary: dict[str, Any]) -> None:
+    tmp = path.with_suffix(".json.tmp")
+    tmp.write_text(json.dumps(summary, indent=2, allow_nan=False, default=_json_default) + "\n")
+    tmp.replace(path)
+
+
+def _json_default(o: Any) -> Any:
+    if isinstance(o, np.generic):
+        return o.item()
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    raise TypeError(f"not JSON serialisable: {type(o).__name__}")
