@@ -1,0 +1,443 @@
+"""Transport tests: real router and client processes over Zenoh on 127.0.0.1."""
+
+from __future__ import annotations
+
+import json
+import math
+import signal
+import struct
+import sys
+import threading
+import time
+from pathlib import Path
+
+import pytest
+import zenoh
+
+from usvfleet.router import read_ready_file, wait_ready_file, wait_router
+from usvfleet.supervisor import ProcessGroup
+from usvfleet.transport import (
+    EndpointError,
+    Keys,
+    LivenessWatcher,
+    MalformedMessage,
+    client_config,
+    endpoint_host_port,
+    free_loopback_port,
+    is_loopback_endpoint,
+    open_session,
+    pack_f64,
+    publisher,
+    router_config,
+    unpack_f64,
+    validate_endpoint,
+)
+
+from conftest import assert_gone, wait_log, write_script
+
+pytestmark = pytest.mark.fleet
+
+ROUTER_ARGV = [sys.executable, "-m", "usvfleet.router"]
+
+
+def _json(config: zenoh.Config, key: str) -> object:
+    return json.loads(config.get_json(key))
+
+
+# --------------------------------------------------------------------------- configs
+
+
+def test_client_config_scouting_off_and_loopback_only() -> None:
+    ep = "tcp/127.0.0.1:7447"
+    c = client_config(ep)
+    assert _json(c, "mode") == "client"
+    assert _json(c, "connect/endpoints") == [ep]
+    assert _json(c, "listen/endpoints") == []
+    assert _json(c, "scouting/multicast/enabled") is False
+    assert _json(c, "scouting/gossip/enabled") is False
+    assert _json(c, "scouting/delay") == 0
+    assert _json(c, "transport/link/tx/lease") == 1000
+    assert _json(c, "connect/timeout_ms") > 0
+    assert _json(c, "connect/retry")["period_init_ms"] > 0
+    for endpoint in _json(c, "connect/endpoints") + _json(c, "listen/endpoints"):
+        assert is_loopback_endpoint(endpoint)
+
+
+def test_router_config_listens_on_one_loopback_endpoint() -> None:
+    ep = "tcp/127.0.0.1:7448"
+    c = router_config(ep, lease_ms=500)
+    assert _json(c, "mode") == "router"
+    assert _json(c, "listen/endpoints") == [ep]
+    assert _json(c, "connect/endpoints") == []
+    assert _json(c, "scouting/multicast/enabled") is False
+    assert _json(c, "scouting/gossip/enabled") is False
+    assert _json(c, "scouting/delay") == 0
+    assert _json(c, "transport/link/tx/lease") == 500
+
+
+@pytest.mark.parametrize(
+    ("endpoint", "loopback"),
+    [
+        ("tcp/127.0.0.1:7447", True),
+        ("tcp/127.3.4.5:1", True),
+        ("tcp/localhost:7447", True),
+        ("tcp/[::1]:7447", True),
+        ("udp/127.0.0.1:7447", True),
+        ("tcp/127.0.0.1:7447#iface=lo", True),
+        ("tcp/0.0.0.0:7447", False),
+        ("tcp/[::]:7447", False),
+        ("tcp/192.168.1.10:7447", False),
+        ("tcp/10.0.0.1:7447", False),
+        ("tcp/example.com:7447", False),
+        ("tcp/128.0.0.1:7447", False),
+        ("127.0.0.1:7447", False),
+        ("tcp/127.0.0.1", False),
+        ("tcp/127.0.0.1:99999", False),
+        ("", False),
+    ],
+)
+def test_is_loopback_endpoint(endpoint: str, loopback: bool) -> None:
+    assert is_loopback_endpoint(endpoint) is loopback
+
+
+def test_remote_endpoint_rejected_unless_allowed() -> None:
+    remote = "tcp/192.168.1.10:7447"
+    for build in (client_config, router_config):
+        with pytest.raises(EndpointError, match="allow_remote"):
+            build(remote)
+        with pytest.raises(EndpointError):
+            build("tcp/0.0.0.0:7447")
+    assert _json(client_config(remote, allow_remote=True), "connect/endpoints") == [remote]
+    assert _json(router_config("tcp/0.0.0.0:7447", allow_remote=True), "listen/endpoints") == ["tcp/0.0.0.0:7447"]
+    with pytest.raises(EndpointError):
+        validate_endpoint("no-protocol:1", allow_remote=True)
+    with pytest.raises(EndpointError):
+        wait_router(remote, timeout_s=1.0)
+    assert endpoint_host_port("tcp/[::1]:12") == ("tcp", "::1", 12)
+
+
+def test_router_cli_refuses_remote_listen(tmp_path: Path) -> None:
+    with ProcessGroup(tmp_path / "logs", grace_s=1.0) as group:
+        child = group.spawn("router", [*ROUTER_ARGV, "--listen", "tcp/192.168.1.10:7447"])
+        assert child.popen.wait(timeout=15) == 2
+        assert "allow_remote" in child.log_tail()
+    assert_gone(group.pids())
+
+
+def test_free_loopback_port_is_bindable() -> None:
+    port = free_loopback_port()
+    assert 0 < port < 65536
+
+
+# --------------------------------------------------------------------------- router
+
+
+def test_router_starts_answers_and_stops_cleanly(tmp_path: Path) -> None:
+    ready = tmp_path / "ready.json"
+    with ProcessGroup(tmp_path / "logs", grace_s=5.0) as group:
+        child = group.spawn("router", [*ROUTER_ARGV, "--listen", "tcp/127.0.0.1:0", "--ready-file", str(ready)])
+        info = wait_ready_file(ready, timeout_s=15.0)
+        endpoint = str(info["endpoint"])
+        assert info["pid"] == child.pid
+        proto, host, port = endpoint_host_port(endpoint)
+        assert (proto, host) == ("tcp", "127.0.0.1") and port > 0
+        assert wait_router(endpoint, timeout_s=10.0) == info["zid"]
+        with open_session(client_config(endpoint)) as session:
+            assert [str(z) for z in session.info.routers_zid()] == [info["zid"]]
+        assert f"READY {endpoint}" in wait_log(child.log_path, "READY")
+        codes = group.shutdown()
+    assert codes == {"router": 0}
+    assert not child.killed
+    assert "router: stopped" in child.log_tail()
+    assert_gone(group.pids())
+
+
+def test_router_on_taken_port_fails(tmp_path: Path) -> None:
+    port = free_loopback_port()
+    endpoint = f"tcp/127.0.0.1:{port}"
+    with ProcessGroup(tmp_path / "logs", grace_s=2.0) as group:
+        first = group.spawn("r1", [*ROUTER_ARGV, "--listen", endpoint, "--ready-file", str(tmp_path / "r1.json")])
+        wait_ready_file(tmp_path / "r1.json", timeout_s=15.0)
+        second = group.spawn("r2", [*ROUTER_ARGV, "--listen", endpoint, "--ready-file", str(tmp_path / "r2.json")])
+        assert second.popen.wait(timeout=15) == 1
+        assert read_ready_file(tmp_path / "r2.json") is None
+        assert "cannot listen" in second.log_tail()
+        assert first.popen.poll() is None
+        failure = group.first_failure()
+        assert failure is not None and failure.name == "r2" and failure.returncode == 1
+    assert_gone(group.pids())
+
+
+def test_wait_router_times_out_without_router() -> None:
+    with pytest.raises(TimeoutError):
+        wait_router(f"tcp/127.0.0.1:{free_loopback_port()}", timeout_s=0.5)
+
+
+def test_client_may_start_before_router(tmp_path: Path) -> None:
+    endpoint = f"tcp/127.0.0.1:{free_loopback_port()}"
+    result: dict[str, object] = {}
+
+    def client() -> None:
+        try:
+            with open_session(client_config(endpoint, connect_timeout_s=15.0)) as session:
+                result["routers"] = [str(z) for z in session.info.routers_zid()]
+        except Exception as exc:  # reported below
+            result["error"] = exc
+
+    thread = threading.Thread(target=client)
+    thread.start()
+    with ProcessGroup(tmp_path / "logs", grace_s=2.0) as group:
+        time.sleep(0.3)  # the client is already retrying
+        group.spawn("router", [*ROUTER_ARGV, "--listen", endpoint, "--ready-file", str(tmp_path / "ready.json")])
+        info = wait_ready_file(tmp_path / "ready.json", timeout_s=15.0)
+        thread.join(timeout=18.0)
+        assert not thread.is_alive()
+    assert "error" not in result, result
+    assert result["routers"] == [info["zid"]]
+    assert_gone(group.pids())
+
+
+# --------------------------------------------------------------------------- pub/sub between processes
+
+SUBSCRIBER = """
+import sys, threading
+from usvfleet.transport import Keys, client_config, open_session, unpack_f64, MalformedMessage
+
+endpoint, run_id, n = sys.argv[1], sys.argv[2], int(sys.argv[3])
+keys = Keys(run_id)
+got, bad = [], []
+done = threading.Event()
+
+def on_sample(sample):
+    try:
+        seq, half = unpack_f64(sample.payload, 2)
+    except MalformedMessage:
+        bad.append(1)
+        return
+    got.append((str(sample.key_expr), int(seq), half))
+    if len(got) >= n:
+        done.set()
+
+with open_session(client_config(endpoint)) as session:
+    session.declare_subscriber(keys.radio_rx_all(1), on_sample)
+    token = session.liveliness().declare_token(keys.alive("sub"))
+    print("READY", flush=True)
+    ok = done.wait(30.0)
+print("received", len(got), "malformed", len(bad), flush=True)
+seqs = [s for _, s, _ in got]
+assert ok and seqs == list(range(n)), seqs[:20]
+assert all(h == s * 0.5 for _, s, h in got)
+assert all(k == keys.radio_rx(1, 2 + s % 2) for k, s, _ in got)
+print("ORDER OK", flush=True)
+"""
+
+PUBLISHER = """
+import sys
+from usvfleet.transport import Keys, LivenessWatcher, client_config, open_session, pack_f64, publisher
+
+endpoint, run_id, n = sys.argv[1], sys.argv[2], int(sys.argv[3])
+keys = Keys(run_id)
+with open_session(client_config(endpoint)) as session:
+    with LivenessWatcher(session, keys.alive_prefix) as watcher:
+        missing = watcher.wait_for({"sub"}, timeout_s=15.0)
+        assert not missing, missing
+    pubs = [publisher(session, keys.radio_rx(1, 2)), publisher(session, keys.radio_rx(1, 3))]
+    session.put(keys.radio_rx(1, 9), b"bad")  # malformed: must be counted, not crash
+    for seq in range(n):
+        pubs[seq % 2].put(pack_f64(float(seq), seq * 0.5))
+print("SENT", n, flush=True)
+"""
+
+
+def test_pubsub_block_reliable_in_order_between_processes(fleet_router: str, tmp_path: Path) -> None:
+    n_messages = 4000
+    run_id = "pubsub"
+    sub_argv = write_script(tmp_path, "sub", SUBSCRIBER) + [fleet_router, run_id, str(n_messages)]
+    pub_argv = write_script(tmp_path, "pub", PUBLISHER) + [fleet_router, run_id, str(n_messages)]
+    with ProcessGroup(tmp_path / "logs", grace_s=1.0) as group:
+        sub = group.spawn("sub", sub_argv)
+        wait_log(sub.log_path, "READY", timeout_s=15.0)
+        pub = group.spawn("pub", pub_argv)
+        assert pub.popen.wait(timeout=18) == 0, pub.log_tail()
+        assert sub.popen.wait(timeout=18) == 0, sub.log_tail()
+        assert group.first_failure() is None
+    assert f"received {n_messages} malformed 1" in sub.log_tail()
+    assert "ORDER OK" in sub.log_tail()
+    assert_gone(group.pids())
+
+
+# --------------------------------------------------------------------------- liveliness
+
+TOKEN_HOLDER = """
+import sys, time
+from usvfleet.transport import Keys, client_config, open_session
+
+endpoint, run_id, name = sys.argv[1:4]
+with open_session(client_config(endpoint)) as session:
+    token = session.liveliness().declare_token(Keys(run_id).alive(name))
+    print("READY", flush=True)
+    while True:
+        time.sleep(0.1)
+"""
+
+
+def test_liveness_watcher_sees_child_appear_and_vanish_on_sigkill(fleet_router: str, tmp_path: Path) -> None:
+    keys = Keys("live")
+    argv = write_script(tmp_path, "holder", TOKEN_HOLDER)
+    vanished: list[str] = []
+    appeared: list[str] = []
+    with ProcessGroup(tmp_path / "logs", grace_s=1.0) as group, open_session(client_config(fleet_router)) as session:
+        with LivenessWatcher(session, keys.alive_prefix, on_appear=appeared.append, on_disappear=vanished.append) as w:
+            assert w.wait_for({"agent-1"}, timeout_s=0.2) == {"agent-1"}
+            child = group.spawn("holder", [*argv, fleet_router, keys.run_id, "agent-1"])
+            other = group.spawn("other-run", [*argv, fleet_router, "another-run", "agent-1"])
+            assert w.wait_for({"agent-1"}, timeout_s=15.0) == set()
+            wait_log(other.log_path, "READY", timeout_s=15.0)
+            assert w.alive() == {"agent-1"}  # the other run's token is not ours
+            child.popen.send_signal(signal.SIGKILL)
+            assert w.wait_gone({"agent-1"}, timeout_s=10.0) == set()
+            assert child.popen.wait(timeout=10) == -signal.SIGKILL
+            deadline = time.monotonic() + 5.0
+            while not vanished and time.monotonic() < deadline:
+                time.sleep(0.02)
+            assert appeared == ["agent-1"]
+            assert vanished == ["agent-1"]
+            assert w.disappeared() == ["agent-1"]
+            assert w.alive() == set()
+    assert_gone(group.pids())
+
+
+def test_liveness_history_sees_tokens_declared_before_watcher(fleet_router: str, tmp_path: Path) -> None:
+    keys = Keys("hist")
+    argv = write_script(tmp_path, "holder", TOKEN_HOLDER)
+    with ProcessGroup(tmp_path / "logs", grace_s=1.0) as group, open_session(client_config(fleet_router)) as session:
+        a = group.spawn("a", [*argv, fleet_router, keys.run_id, "plant"])
+        b = group.spawn("b", [*argv, fleet_router, keys.run_id, "netem"])
+        wait_log(a.log_path, "READY", timeout_s=15.0)
+        wait_log(b.log_path, "READY", timeout_s=15.0)
+        with LivenessWatcher(session, keys.alive_prefix) as watcher:
+            assert watcher.wait_for({"plant", "netem"}, timeout_s=10.0) == set()
+            assert watcher.wait_for({"plant", "leader"}, timeout_s=0.3) == {"leader"}
+    assert_gone(group.pids())
+
+
+# --------------------------------------------------------------------------- clean exit
+
+CALLBACK_SUBSCRIBER = """
+import sys, time
+from usvfleet.supervisor import sigterm_as_interrupt
+from usvfleet.transport import Keys, client_config, open_session
+
+endpoint, run_id = sys.argv[1:3]
+keys = Keys(run_id)
+sigterm_as_interrupt()
+count = []
+try:
+    with open_session(client_config(endpoint)) as session:
+        session.declare_subscriber(keys.clock, lambda sample: count.append(1))
+        session.liveliness().declare_subscriber(keys.alive_prefix + "/**", lambda s: None, history=True)
+        session.declare_queryable(keys.sense(0), lambda query: None)
+        print("READY", flush=True)
+        while True:
+            time.sleep(0.05)
+except KeyboardInterrupt:
+    print("interrupted, session closed", flush=True)
+"""
+
+
+@pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM])
+def test_callback_subscriber_child_exits_cleanly_on_signal(fleet_router: str, tmp_path: Path, signum: int) -> None:
+    argv = write_script(tmp_path, "cbsub", CALLBACK_SUBSCRIBER) + [fleet_router, "exit"]
+    with ProcessGroup(tmp_path / "logs", grace_s=10.0) as group:
+        child = group.spawn("cbsub", argv)
+        wait_log(child.log_path, "READY", timeout_s=15.0)
+        child.popen.send_signal(signum)
+        assert child.popen.wait(timeout=15) == 0, child.log_tail()
+        assert "interrupted, session closed" in child.log_tail()
+    assert not child.killed
+    assert_gone(group.pids())
+
+
+# --------------------------------------------------------------------------- query
+
+
+def test_query_reply_through_router(fleet_router: str) -> None:
+    keys = Keys("query")
+
+    def on_query(query: zenoh.Query) -> None:
+        (step,) = unpack_f64(query.payload, 1)
+        query.reply(query.key_expr, pack_f64(step, 1.5, -2.5))
+
+    with open_session(client_config(fleet_router)) as plant, open_session(client_config(fleet_router)) as agent:
+        plant.declare_queryable(keys.sense(3), on_query)
+        replies: list[tuple[float, ...]] = []
+        deadline = time.monotonic() + 10.0
+        while not replies and time.monotonic() < deadline:  # the declaration travels through the router
+            for reply in agent.get(keys.sense(3), payload=pack_f64(7.0), timeout=5.0):
+                replies.append(unpack_f64(reply.ok.payload, 3))
+        assert replies == [(7.0, 1.5, -2.5)]
+        assert list(agent.get(keys.sense(4), timeout=5.0)) == []
+
+
+# --------------------------------------------------------------------------- keys and payloads
+
+
+def test_keys_layout_and_per_run_namespaces() -> None:
+    a, b = Keys("run-a"), Keys("run-b")
+    assert a.clock == "usvfleet/run-a/clock"
+    assert a.onboard(2) == "usvfleet/run-a/onboard/2"
+    assert a.sense(2) == "usvfleet/run-a/sense/2"
+    assert a.cmd(2) == "usvfleet/run-a/cmd/2"
+    assert a.done("plant") == "usvfleet/run-a/done/plant"
+    assert a.radio_tx(1) == "usvfleet/run-a/radio/tx/1"
+    assert a.radio_rx(2, 1) == "usvfleet/run-a/radio/rx/2/1"
+    assert a.radio_sync(2) == "usvfleet/run-a/radio/sync/2"
+    assert a.truth() == "usvfleet/run-a/truth/**"
+    assert a.stats("link/1/2") == "usvfleet/run-a/stats/link/1/2"
+    assert a.events == "usvfleet/run-a/events"
+    assert a.alive("agent-1") == "usvfleet/run-a/alive/agent-1"
+    assert a.control_net == "usvfleet/run-a/control/net"
+    every_a = [a.clock, a.onboard(1), a.sense(1), a.cmd(1), a.done("x"), a.radio_tx(1), a.radio_rx(1, 2),
+               a.radio_sync(1), a.truth(), a.stats(), a.events, a.alive("x"), a.control_net]
+    every_b = [k.replace("run-a", "run-b") for k in every_a]
+    assert not set(every_a) & set(every_b)
+    all_b = zenoh.KeyExpr(b.all)
+    assert not any(all_b.intersects(zenoh.KeyExpr(k)) for k in every_a)
+    assert all(zenoh.KeyExpr(a.all).intersects(zenoh.KeyExpr(k)) for k in every_a)
+    for bad in ("", "a/b", "*", "**", "x y", "a$b"):
+        with pytest.raises(ValueError):
+            Keys(bad)
+    with pytest.raises(ValueError):
+        a.onboard(-1)
+    with pytest.raises(ValueError):
+        a.alive("a/b")
+
+
+def test_agent_allowed_refuses_truth_and_other_vessels() -> None:
+    k = Keys("r")
+    for key in (k.clock, k.onboard(1), k.sense(1), k.radio_rx(1, 0), k.radio_rx(1, 2), k.radio_rx_all(1),
+                k.radio_sync(1), k.alive("plant"), k.done("plant")):
+        assert k.agent_allowed(key, 1), key
+    for key in (k.truth(), "usvfleet/r/truth/pose/1", k.stats(), k.onboard(2), k.sense(2), k.radio_rx(2, 1),
+                k.radio_tx(2), "usvfleet/r/radio/tx/*", k.control_net, k.cmd(2), k.events,
+                "usvfleet/r/**", "usvfleet/r/*/1", "usvfleet/**", "**", Keys("other").onboard(1),
+                "usvfleet/r/radio/rx/*/2", "not a//key"):
+        assert not k.agent_allowed(key, 1), key
+
+
+def test_pack_unpack_f64_bit_exact() -> None:
+    values = (0.0, -0.0, 1.0 / 3.0, math.pi, -1e-308, 5e-324, 1.7976931348623157e308, math.inf, -math.inf)
+    buf = pack_f64(*values)
+    assert len(buf) == 8 * len(values)
+    out = unpack_f64(buf, len(values))
+    assert struct.pack(f"<{len(values)}d", *out) == buf
+    assert math.copysign(1.0, out[1]) == -1.0
+    nan = unpack_f64(pack_f64(math.nan), 1)[0]
+    assert math.isnan(nan)
+    assert unpack_f64(zenoh.ZBytes(buf), len(values)) == out
+    assert unpack_f64(bytearray(buf), len(values)) == out
+    assert unpack_f64(b"", 0) == ()
+    for bad, n in ((buf[:-1], len(values)), (buf + b"\0", len(values)), (b"", 1), (pack_f64(1.0), 2)):
+        with pytest.raises(MalformedMessage):
+            unpack_f64(bad, n)
+    assert issubclass(MalformedMessage, ValueError)
