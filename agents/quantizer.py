@@ -49,9 +49,10 @@ def quantize_index(m: float, v0: float, levels: int) -> int:
         return p0 if m > 0 else -p0
     # first guess from the interval arithmetic, then settle on the exact edges of (4)
     s = min(p0, max(1, math.ceil((a / half - 1.0) / 2.0)))
-    while s > 1 and a <= (2 * s - 1) * half:
+    # edges evaluated exactly as written in (4): (2s -+ 1) V0 / P
+    while s > 1 and a <= (2 * s - 1) * v0 / levels:
         s -= 1
-    while a > (2 * s + 1) * half and s < p0:
+    while a > (2 * s + 1) * v0 / levels and s < p0:
         s += 1
     s = min(s, p0)
     return s if m > 0 else -s

@@ -49,18 +49,25 @@ def lambertw0_of_exp(log_y: float) -> float:
 
 
 def lambertw_m1_of_negexp(log_y: float) -> float:
-    """X = -W_{-1}(-e^L) >= 1 for L <= -1 (the solution of ``X - ln X = -L``)."""
+    """X = -W_{-1}(-e^L) >= 1 for L <= -1: the larger root of ``X - ln X = -L``.
+
+    Newton's method from above (f is convex, so the iterates decrease
+    monotonically onto the root); near the branch point L = -1 the start
+    ``1 + sqrt(2 (-L - 1))`` comes from ``X - ln X ~ 1 + (X - 1)^2 / 2``.
+    """
     if log_y > -1.0:
         raise ValueError("W_{-1}(-e^L) is real only for L <= -1")
-    if log_y > -_EXP_SAFE:
-        return float(-lambertw(-math.exp(log_y), -1).real)
-    x = -log_y + math.log(-log_y)
-    for _ in range(50):
-        step = (x - math.log(x) + log_y) / (1.0 - 1.0 / x)
+    m = -log_y
+    x = 1.0 + math.sqrt(2.0 * (m - 1.0)) * 1.5 if m < 3.0 else m + math.log(m) + 1.0
+    for _ in range(200):
+        if x <= 1.0:
+            return 1.0
+        f = x - math.log(x) - m
+        step = f / (1.0 - 1.0 / x)
         x -= step
-        if abs(step) <= 1e-15 * x:
+        if abs(step) <= 4e-16 * x:
             break
-    return x
+    return max(x, 1.0)
 
 
 def _log_w(w: float, log_y: float) -> float:
@@ -95,11 +102,14 @@ def phi_correct(a: float, b: float, c: float, omega: float) -> float:
         return math.log(b / abs(c)) / omega
     ap = abs(a)
     cp = c if a > 0 else -c
-    r = omega * b / ap
-    log_r = math.log(r)
-    big_l = log_r + omega * cp / ap
+    log_r = math.log(omega * b) - math.log(ap)  # ln(omega b / |a|) without overflow for tiny |a|
+    drift = omega * cp / ap
+    if not math.isfinite(drift) or not math.isfinite(log_r):
+        # |a| so small that the drift term is beyond double range: the a -> 0 limit
+        return math.inf if c == 0.0 else math.log(b / abs(c)) / omega
+    big_l = log_r + drift
     # lower crossing: error shrinking, band shrinking faster (algorithm.md §3)
-    if cp < 0.0 and r > 1.0 and cp <= -(ap / omega) * (1.0 + log_r):
+    if cp < 0.0 and log_r > 0.0 and cp <= -(ap / omega) * (1.0 + log_r):
         x = lambertw_m1_of_negexp(big_l)
         return max(0.0, (log_r - math.log(x)) / omega)
     w = lambertw0_of_exp(big_l)

@@ -1,0 +1,205 @@
+"""Command line: ``usvfleet scenario|simulate|run|view|sweep|net``.
+
+Exit codes: 0 success, 1 run failure (e.g. a crashed process), 2 invalid input
+(scenario, grid or arguments; reported before any process starts), 130 interrupted.
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime as _dt
+import json
+import sys
+from pathlib import Path
+from typing import Any
+
+from . import scenario as S
+
+EXIT_INVALID = 2
+
+
+def _default_out(kind: str, name: str) -> Path:
+    stamp = _dt.datetime.now().strftime("%Y%m%d-%H%M%S")
+    return Path("runs") / f"{name}-{kind}-{stamp}"
+
+
+def load_scenario_with_overrides(args: argparse.Namespace) -> S.Scenario:
+    """Scenario from ``--scenario`` with ``--duration/--dt/--seed`` applied and validated."""
+    sc = S.load(args.scenario)
+    changes: dict[str, Any] = {}
+    if getattr(args, "duration", None) is not None:
+        changes["duration_s"] = args.duration
+    if getattr(args, "dt", None) is not None:
+        changes["dt_s"] = args.dt
+    if getattr(args, "seed", None) is not None:
+        changes["seed"] = args.seed
+    return sc.with_overrides(**changes) if changes else sc
+
+
+def _add_run_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--scenario", default="paper", help="built-in name or TOML file (default: paper)")
+    p.add_argument("--duration", type=float, help="simulated duration (s)")
+    p.add_argument("--dt", type=float, help="control/integration step (s)")
+    p.add_argument("--seed", type=int, help="seed of every random draw")
+    p.add_argument("--out", type=Path, help="output folder (default runs/<scenario>-<runtime>-<time>)")
+    p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
+
+
+def _add_viewer_args(p: argparse.ArgumentParser) -> None:
+    try:
+        from viz.cli import add_viewer_args
+    except ImportError:  # viewer library not installed: the runs still work headless
+        return
+    add_viewer_args(p)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(prog="usvfleet", description=__doc__.splitlines()[0])
+    sub = ap.add_subparsers(dest="cmd", required=True)
+
+    sp = sub.add_parser("scenario", help="show, validate or describe scenarios")
+    ssub = sp.add_subparsers(dest="action", required=True)
+    p = ssub.add_parser("show", help="print a scenario as TOML")
+    p.add_argument("name", nargs="?", default="paper")
+    p = ssub.add_parser("validate", help="check a scenario file (exit 2 if invalid)")
+    p.add_argument("file")
+    ssub.add_parser("schema", help="print the JSON Schema of scenario files")
+    ssub.add_parser("list", help="list built-in scenarios")
+
+    p = sub.add_parser("simulate", help="whole fleet in one process, ideal or emulated links")
+    _add_run_args(p)
+    _add_viewer_args(p)
+
+    p = sub.add_parser("run", help="fleet runtime: every vessel its own OS process over Zenoh")
+    _add_run_args(p)
+    p.add_argument("--clock", choices=["lockstep", "paced"], default="lockstep")
+    p.add_argument("--speed", type=float, default=1.0, help="paced mode: sim seconds per wall second")
+    p.add_argument("--router", help="join an existing Zenoh router (tcp/HOST:PORT) instead of starting one")
+    p.add_argument("--allow-remote", action="store_true", help="allow a --router that is not on loopback (multi-host)")
+    p.add_argument("--quiet", action="store_true", help="no live progress line")
+    _add_viewer_args(p)
+
+    p = sub.add_parser("view", help="open a finished run's recording in the viewer")
+    p.add_argument("run_dir", type=Path)
+
+    p = sub.add_parser("sweep", help="network-stress experiments over a grid")
+    p.add_argument("grid", nargs="?", type=Path, help="grid TOML file")
+    p.add_argument("--builtin", help="built-in experiment (paper-stress, scale)")
+    p.add_argument("--runtime", choices=["inproc", "fleet"], default="inproc")
+    p.add_argument("--jobs", type=int, default=2)
+    p.add_argument("--out", type=Path)
+    p.add_argument("--resume", action="store_true", help="skip runs already finished in --out")
+
+    p = sub.add_parser("net", help="change link parameters of a running fleet")
+    nsub = p.add_subparsers(dest="action", required=True)
+    q = nsub.add_parser("set", help="set parameters, e.g. usvfleet net set --run RUN_DIR --link 1-2 loss=0.3")
+    q.add_argument("--run", type=Path, required=True, help="output folder of the running fleet")
+    q.add_argument("--link", default="all", help="SRC-DST or 'all'")
+    q.add_argument("params", nargs="+", help="KEY=VALUE (JSON values)")
+    return ap
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        if args.cmd == "scenario":
+            return _cmd_scenario(args)
+        if args.cmd == "simulate":
+            return _cmd_simulate(args)
+        if args.cmd == "run":
+            from .launcher import cmd_run
+
+            return cmd_run(args)
+        if args.cmd == "view":
+            from viz.view import view_run
+
+            return view_run(args.run_dir)
+        if args.cmd == "sweep":
+            from .sweep import cmd_sweep
+
+            return cmd_sweep(args)
+        if args.cmd == "net":
+            from .netctl import cmd_net
+
+            return cmd_net(args)
+    except S.ScenarioError as err:
+        print(f"usvfleet: invalid scenario:\n{err}", file=sys.stderr)
+        return EXIT_INVALID
+    except KeyboardInterrupt:
+        print("usvfleet: interrupted", file=sys.stderr)
+        return 130
+    return EXIT_INVALID
+
+
+def _cmd_scenario(args: argparse.Namespace) -> int:
+    if args.action == "show":
+        sys.stdout.write(S.load(args.name).to_toml())
+    elif args.action == "validate":
+        sc = S.load(args.file)
+        fp = S.resolve(sc)
+        print(f"{args.file}: valid scenario {sc.name!r}: {fp.n} vessels, gamma={fp.gamma:.6g}, "
+              f"Gamma_inf={fp.gamma_inf:.6g}, G0={fp.g0_m:.6g} m, M={fp.m_bound:g}")
+    elif args.action == "schema":
+        print(json.dumps(S.json_schema(), indent=2))
+    elif args.action == "list":
+        print("\n".join(S.builtin_names()))
+    return 0
+
+
+def _cmd_simulate(args: argparse.Namespace) -> int:
+    from .inproc import simulate
+
+    sc = load_scenario_with_overrides(args)
+    out = args.out or _default_out("inproc", sc.name)
+    rec = _open_viewer(args, sc, out)
+    try:
+        result = simulate(sc, out, on_step=rec.on_step if rec else None, on_trigger=rec.on_trigger if rec else None)
+    finally:
+        if rec is not None:
+            rec.close()
+    if not args.no_figures:
+        write_run_figures(out, sc)
+    print_summary(result.summary, out)
+    return 0
+
+
+def _open_viewer(args: argparse.Namespace, sc: S.Scenario, out: Path):
+    """An in-process Rerun logger for ``simulate`` if the viewer library is present."""
+    try:
+        from .inproc_viz import InprocViz
+    except ImportError:
+        return None
+    return InprocViz.from_args(args, sc, out)
+
+
+def write_run_figures(out: Path, sc: S.Scenario) -> None:
+    from .figures import load_timeseries, write_figures
+
+    fp = S.resolve(sc)
+    desired = {}
+    for vp in fp.vessels:
+        for j, oj in zip(vp.neighbours, vp.neighbour_offsets_m):
+            if vp.id < j:
+                desired[f"{vp.id}-{j}"] = ((vp.offset_m[0] - oj[0]) ** 2 + (vp.offset_m[1] - oj[1]) ** 2) ** 0.5
+    write_figures(out, load_timeseries(out / "timeseries.npz"), desired, title=f"({sc.name})")
+
+
+def print_summary(summary: dict[str, Any], out: Path) -> None:
+    ids = summary["vessel_ids"]
+    print(f"{summary['runtime']} run of {summary['scenario']!r}: {summary['duration_s']:g} s simulated "
+          f"in {summary['wall_s']:.2f} s wall ({summary['duration_s'] / max(summary['wall_s'], 1e-9):.1f}x real time)")
+    print(f"{'vessel':>6} {'triggers':>8} {'min IET s':>9} {'final err m':>11} {'max err>20s m':>13} {'bits':>7}")
+    for i in ids:
+        v = summary[str(i)]
+        mi = v["min_inter_event_s"]
+        me = v["max_error_after_20s_m"]
+        print(f"{i:>6} {v['triggers']:>8} {mi if mi is None else round(mi, 3)!s:>9} {v['final_error_m']:>11.3f} "
+              f"{me if me is None else round(me, 3)!s:>13} {v['bits_sent']:>7}")
+    band = summary.get("neighbor_distance_band_after_20s_m")
+    if band:
+        print(f"neighbour distances after 20 s in [{band[0]:.3f}, {band[1]:.3f}] m")
+    print(f"output: {out}")
+
+
+if __name__ == "__main__":
+    sys.exit(main())
