@@ -1,1 +1,30 @@
-"""netem"""
+"""Pure, deterministic emulator of the fleet's radio links.
+
+Public API
+----------
+``NetworkConfig``   the scenario section ``[network]`` (pydantic v2)
+``LinkParams``      impairments of a link (every field optional = inherited)
+``LinkOverride``    a ``[[network.links]]`` entry
+``ScheduleEvent``   a ``[[network.schedule]]`` entry
+``PROFILES``        named profiles (complete parameter sets)
+``LinkEmulator``    per-message fates and delivery steps, counters, fate log
+``Delivery``        a message handed to its receiver
+``DROP_REASONS``    every reason a message can be dropped for
+``theory``          closed-form statistics of the models
+"""
+
+from . import theory
+from .config import PROFILES, LinkOverride, LinkParams, NetworkConfig, ScheduleEvent
+from .emulator import DROP_REASONS, Delivery, LinkEmulator
+
+__all__ = [
+    "DROP_REASONS",
+    "Delivery",
+    "LinkEmulator",
+    "LinkOverride",
+    "LinkParams",
+    "NetworkConfig",
+    "PROFILES",
+    "ScheduleEvent",
+    "theory",
+]
