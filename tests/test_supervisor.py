@@ -230,3 +230,37 @@ def test_pid_alive_treats_reaped_and_zombie_processes_as_dead(tmp_path: Path) ->
         assert child.popen.wait(timeout=5) == 0
     assert not pid_alive(child.pid)
     assert pid_alive(os.getpid())
+
+
+ORPHAN_LAUNCHER = """
+import sys, time
+from pathlib import Path
+from usvfleet.supervisor import ProcessGroup
+
+code = ("import time; from usvfleet.supervisor import exit_with_parent; "
+        "assert exit_with_parent(); print('READY', flush=True); time.sleep(120)")
+group = ProcessGroup(Path(sys.argv[1]), grace_s=0.5)
+worker = group.spawn("worker", [sys.executable, "-c", code])
+while "READY" not in worker.log_tail():
+    time.sleep(0.02)
+print("WORKER_PID", worker.pid, flush=True)
+time.sleep(120)  # SIGKILLed by the test: no shutdown runs here
+"""
+
+
+def test_exit_with_parent_stops_children_of_a_killed_supervisor(tmp_path: Path) -> None:
+    argv = write_script(tmp_path, "orphaner", ORPHAN_LAUNCHER) + [str(tmp_path / "inner-logs")]
+    worker = None
+    try:
+        with ProcessGroup(tmp_path / "logs", grace_s=0.5) as outer:
+            launcher = outer.spawn("launcher", argv)
+            text = wait_log(launcher.log_path, "WORKER_PID", timeout_s=15.0)
+            worker = int(next(line for line in text.splitlines() if line.startswith("WORKER_PID")).split()[1])
+            assert pid_alive(worker)
+            launcher.popen.send_signal(signal.SIGKILL)
+            assert launcher.popen.wait(timeout=10) == -signal.SIGKILL
+            assert_gone([worker], timeout_s=10.0)
+    finally:
+        if worker is not None and pid_alive(worker):  # our own grandchild: never leave it behind
+            os.killpg(worker, signal.SIGKILL)
+    assert_gone([launcher.pid, worker])

@@ -441,3 +441,16 @@ def test_pack_unpack_f64_bit_exact() -> None:
         with pytest.raises(MalformedMessage):
             unpack_f64(bad, n)
     assert issubclass(MalformedMessage, ValueError)
+
+
+def test_publisher_block_reliable_by_default(fleet_router: str) -> None:
+    keys = Keys("pub")
+    with open_session(client_config(fleet_router)) as session:
+        strict = publisher(session, keys.cmd(0))
+        assert strict.congestion_control == zenoh.CongestionControl.BLOCK
+        assert strict.reliability == zenoh.Reliability.RELIABLE
+        lossy = publisher(session, keys.stats("x"), reliable=False, block=False)
+        assert lossy.congestion_control == zenoh.CongestionControl.DROP
+        assert lossy.reliability == zenoh.Reliability.BEST_EFFORT
+        assert str(strict.key_expr) == keys.cmd(0)
+    assert session.is_closed()

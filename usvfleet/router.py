@@ -30,6 +30,7 @@ from types import FrameType
 
 import zenoh
 
+from .supervisor import ENV_PARENT_PID, exit_with_parent
 from .transport import (
     EndpointError,
     client_config,
@@ -224,6 +225,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--allow-remote", action="store_true", help="allow a non-loopback listen address")
     args = parser.parse_args(argv)
 
+    if ENV_PARENT_PID in os.environ:  # started by a ProcessGroup: die with it
+        exit_with_parent(signal.SIGTERM)
     stop = threading.Event()
 
     def _on_signal(signum: int, frame: FrameType | None) -> None:
