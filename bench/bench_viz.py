@@ -1,0 +1,139 @@
+"""Benchmark: cost of FleetLogger calls in microseconds.
+
+Run with ``CI=true .venv/bin/python bench/bench_viz.py [--vessels 5 50] [--rrd DIR]``.
+It logs a synthetic run (plant step 10 ms, default throttles) to an ``.rrd``
+file in a temporary folder and prints, per fleet size, the mean cost per
+plant step of ``log_state`` and the cost of each kind of call.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from viz.cli import ViewerOptions
+from viz.logger import FleetLogger
+from viz.recording import close_recording, open_recording, recording_id_for
+
+
+def _fleet(n: int) -> tuple[list[int], dict[int, tuple[float, float]], list[tuple[int, int]]]:
+    ids = list(range(1, n + 1))
+    offsets = {i: (5.0 * ((i // 2) * (-1) ** i), 5.0 * (-(i // 2) * (-1) ** i)) for i in ids}
+    edges = [(i, i + 1) for i in ids[:-1]]
+    return ids, offsets, edges
+
+
+def bench(n: int, steps: int, dt: float, out_dir: Path) -> dict[str, float]:
+    """Log ``steps`` plant steps of an ``n``-vessel fleet; return timings in µs.
+
+    Parameters
+    ----------
+    n : int
+        Number of vessels.
+    steps : int
+        Plant steps to log.
+    dt : float
+        Plant step (s).
+    out_dir : pathlib.Path
+        Folder for the recording.
+
+    Returns
+    -------
+    dict[str, float]
+        Mean costs in microseconds: per step, per map frame, per scalar-only
+        frame, per throttled (skipped) call, per trigger, per link snapshot.
+    """
+    ids, offsets, edges = _fleet(n)
+    rec = open_recording("usvfleet-bench", recording_id_for(f"bench-{n}"), ViewerOptions(rrd=out_dir / f"bench_{n}.rrd"))
+    lg = FleetLogger(rec)
+    tt = np.linspace(0.0, steps * dt, 200)
+    lg.log_setup(ids, offsets, edges, ids, np.c_[tt, 5 * np.sin(0.1 * tt)], {}, "bench")
+    off = np.array([offsets[i] for i in ids])
+    rng = np.random.default_rng(0)
+    links = {f"{a}->{b}": "delivering" for a, b in edges} | {f"{b}->{a}": "lossy" for a, b in edges}
+    # pre-compute inputs so that only logging is timed
+    ts = np.arange(steps) * dt
+    leaders = np.c_[ts, 5 * np.sin(0.1 * ts)]
+    jitter = rng.normal(0, 0.3, (steps, n, 2))
+    per_kind: dict[str, list[float]] = {"map": [], "scalar": [], "skip": []}
+    total = 0.0
+    for k in range(steps):
+        pos = leaders[k] + off + jitter[k]
+        err = jitter[k]
+        before = (lg.stats.map_frames, lg.stats.scalar_frames)
+        t0 = time.perf_counter()
+        lg.log_state(float(ts[k]), k, pos, np.full(n, 0.1), (leaders[k, 0], leaders[k, 1]), err, err, links)
+        el = time.perf_counter() - t0
+        total += el
+        if lg.stats.map_frames != before[0]:
+            per_kind["map"].append(el)
+        elif lg.stats.scalar_frames != before[1]:
+            per_kind["scalar"].append(el)
+        else:
+            per_kind["skip"].append(el)
+    t0 = time.perf_counter()
+    n_trig = 1000
+    for j in range(n_trig):
+        lg.log_trigger(j * 0.01, 1 + j % n, 0.5, (j % 31 - 15, 2))
+    trig = (time.perf_counter() - t0) / n_trig
+    counters = {
+        "links": {
+            key: {"sent": 0, "delivered": 0, "dropped": {"loss": 0, "queue": 0}, "bits_offered": 0,
+                  "bits_delivered": 0, "latency_mean_s": 0.01, "queue_max": 1}
+            for key in links
+        },
+        "total": {"sent": 0, "delivered": 0},
+    }
+    link_times = []
+    for j in range(200):
+        for st in counters["links"].values():
+            st["sent"] += 5
+            st["delivered"] += 4
+            st["bits_offered"] += 50
+            st["bits_delivered"] += 40
+        t0 = time.perf_counter()
+        lg.log_link_stats(steps * dt + j * 0.1, counters)
+        link_times.append(time.perf_counter() - t0)
+    t0 = time.perf_counter()
+    close_recording(rec)
+    close_s = time.perf_counter() - t0
+    us = 1e6
+    return {
+        "vessels": n,
+        "steps": steps,
+        "per_step_us": total / steps * us,
+        "map_frame_us": float(np.mean(per_kind["map"])) * us,
+        "scalar_frame_us": float(np.mean(per_kind["scalar"])) * us,
+        "throttled_call_us": float(np.mean(per_kind["skip"])) * us,
+        "trigger_us": trig * us,
+        "link_snapshot_us": float(np.mean(link_times)) * us,
+        "close_ms": close_s * 1e3,
+        "rrd_kib": (out_dir / f"bench_{n}.rrd").stat().st_size / 1024,
+    }
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the benchmark and print one JSON line per fleet size."""
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--vessels", type=int, nargs="+", default=[5, 50])
+    ap.add_argument("--steps", type=int, default=4000, help="plant steps (default 4000 = 40 s at 10 ms)")
+    ap.add_argument("--dt", type=float, default=0.01)
+    ap.add_argument("--rrd", type=Path, default=None, help="keep the recordings in this folder")
+    args = ap.parse_args(argv)
+    with tempfile.TemporaryDirectory() as tmp:
+        out = args.rrd or Path(tmp)
+        out.mkdir(parents=True, exist_ok=True)
+        for n in args.vessels:
+            res = bench(n, args.steps, args.dt, out)
+            print(json.dumps({k: round(v, 2) if isinstance(v, float) else v for k, v in res.items()}))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
