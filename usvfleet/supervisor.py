@@ -602,8 +602,8 @@ def exit_with_parent(signum: int = signal.SIGTERM) -> bool:
     Linux only (``prctl(PR_SET_PDEATHSIG)``). It protects against a supervisor
     that is SIGKILLed and never runs its shutdown. The signal fires when the
     *thread* that spawned this process exits, so spawn from a long-lived
-    thread (the main one). If the parent recorded in ``USVFLEET_PARENT_PID``
-    is already gone, the signal is sent at once.
+    thread (the main one). If the supervisor recorded in
+    ``USVFLEET_PARENT_PID`` is already gone, the signal is sent at once.
 
     Parameters
     ----------
@@ -625,7 +625,10 @@ def exit_with_parent(signum: int = signal.SIGTERM) -> bool:
             return False
     except (OSError, AttributeError):
         return False
+    # The parent may have died before prctl: then it is gone and we were reparented.
+    # (A grandchild inherits the variable; its grandparent is alive, so it is spared.)
     expected = os.environ.get(ENV_PARENT_PID)
-    if expected is not None and expected.isdigit() and os.getppid() != int(expected):
-        os.kill(os.getpid(), signum)
+    if expected is not None and expected.isdigit():
+        if os.getppid() != int(expected) and not pid_alive(int(expected)):
+            os.kill(os.getpid(), signum)
     return True
