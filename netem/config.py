@@ -164,7 +164,8 @@ class LinkParams(_Strict):
         ``fifo``: tail-drop. ``latest``: a newer message replaces the waiting
         one (the sender of a directed link is always the same vessel, so at
         most one message waits); the replaced one is dropped with reason
-        ``queue``.
+        ``queue``. When the transmitter frees at the instant a new message
+        is offered, the new one is sent.
     delay_s : float
         Fixed one-way delay (s).
     jitter_s : float

@@ -585,15 +585,19 @@ class LinkEmulator:
             return
         airtime_s = bits / params.rate_bps
         if params.latest:
-            self._serve_latest(link, t_s)
-            if link.busy_until <= t_s + _TIME_TOLERANCE_S and link.waiting is None:
+            # a waiting message that got the transmitter strictly before now was served; one
+            # that would start only now is superseded: at a tie the freshest message goes
+            self._serve_latest(link, t_s - 2 * _TIME_TOLERANCE_S)
+            if link.waiting is not None:
+                old = link.waiting
+                link.waiting = None
+                self._latest_waiting.discard((src, dst))
+                self._drop(link, old[0], old[2], old[3], "queue", None)
+            if link.busy_until <= t_s + _TIME_TOLERANCE_S:
                 link.busy_until = t_s + airtime_s
                 outcome = self._channel(link, params, src, dst, payload, info_bits, positions)
                 self._finalize(link, t_s, send_step, seq, bits, t_s, airtime_s, outcome)
                 return
-            if link.waiting is not None:  # superseded by this newer message
-                old = link.waiting
-                self._drop(link, old[0], old[2], old[3], "queue", None)
             outcome = self._channel(link, params, src, dst, payload, info_bits, positions)
             link.waiting = (t_s, send_step, seq, bits, airtime_s, outcome)
             link.queue_max = max(link.queue_max, 1)
@@ -851,7 +855,9 @@ class LinkEmulator:
         """
         if self._latest_waiting:
             for key in sorted(self._latest_waiting):
-                self._serve_latest(self._links[key], t_s)
+                # strictly before t_s: one starting at t_s may still be superseded by a send at t_s,
+                # and it cannot be due at t_s anyway (its airtime is > 0)
+                self._serve_latest(self._links[key], t_s - 2 * _TIME_TOLERANCE_S)
         now_step = int(t_s * self._inv_dt + _STEP_TOLERANCE)
         steps = self._pending_steps
         if not steps or steps[0] > now_step:
