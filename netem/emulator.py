@@ -949,13 +949,14 @@ class LinkEmulator:
 
         ``down``: cut by the schedule (down, partition) or the last message was
         lost to range or a jammer. ``lossy``: random loss or corruption is
-        configured, or the last message was dropped.
+        configured, or the last message was dropped (other than by a cut
+        that has since been lifted).
         """
         states = {}
         for link in self._ordered:
             if link.down or link.partitioned or link.last_reason in ("range", "jam"):
                 states[link.name] = "down"
-            elif link.params.lossy or link.last_reason is not None:
+            elif link.params.lossy or link.last_reason not in (None, "down", "partition"):
                 states[link.name] = "lossy"
             else:
                 states[link.name] = "delivering"
