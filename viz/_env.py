@@ -62,24 +62,32 @@ def no_display_reason() -> str:
     )
 
 
-def rerun_env(base: Mapping[str, str] | None = None) -> dict[str, str]:
+def rerun_env(base: Mapping[str, str] | None = None, *, viewer: bool = False) -> dict[str, str]:
     """Return an environment for ``rerun`` child processes with analytics off.
 
     Parameters
     ----------
     base : Mapping[str, str] or None
         Environment to start from; ``os.environ`` when None.
+    viewer : bool
+        The child is a viewer started by this package: also set
+        ``RERUN_APP_ONLY=true`` (skips the first-run analytics opt-in, as the
+        SDK's own spawn does). Never set it for Python children: with it,
+        ``import rerun`` fails in 0.41.
 
     Returns
     -------
     dict[str, str]
-        A copy of ``base`` with ``CI`` set (kept if already set),
-        ``FORCE_RERUN_ANALYTICS`` removed and ``RERUN_APP_ONLY=true``.
+        A copy of ``base`` with ``CI`` set (kept if already set) and
+        ``FORCE_RERUN_ANALYTICS`` removed.
     """
     env = dict(os.environ if base is None else base)
     env.setdefault("CI", "true")
     env.pop("FORCE_RERUN_ANALYTICS", None)
-    env["RERUN_APP_ONLY"] = "true"
+    if viewer:
+        env["RERUN_APP_ONLY"] = "true"
+    else:
+        env.pop("RERUN_APP_ONLY", None)
     return env
 
 

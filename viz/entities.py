@@ -48,7 +48,7 @@ HEADINGS = f"{EARTH}/headings"
 SLOTS = f"{EARTH}/slots"
 LINKS = f"{EARTH}/links"
 TRAILS = f"{EARTH}/trails"
-TRAIL_PIECE_POINTS = 100
+TRAIL_PIECE_POINTS = 50
 """Points per trail piece; bounds the cost of re-logging a growing strip."""
 
 ERRORS = "errors"

@@ -124,6 +124,14 @@ class FleetLogger:
     send_blueprint : bool
         Send :func:`viz.blueprint.fleet_blueprint` from :meth:`log_setup`.
 
+    Attributes
+    ----------
+    enabled : bool
+        False when ``rec`` is disabled (no sink): every method then returns at
+        once.
+    stats : LoggerStats
+        Counts of what was logged and dropped.
+
     Notes
     -----
     Call :meth:`log_setup` first; ``log_state`` arrays are ordered like its
@@ -146,6 +154,7 @@ class FleetLogger:
         self.scalar_period_s = float(scalar_period_s)
         self.send_blueprint = send_blueprint
         self.stats = LoggerStats()
+        self.enabled = bool(rec.is_enabled())
         self._lock = threading.Lock()
         self._ids: list[int] = []
         self._index: dict[int, int] = {}
@@ -156,6 +165,7 @@ class FleetLogger:
         self._edge_desired = np.zeros(0)
         self._desired_unique = np.zeros(0)
         self._styled: set[int] = set()
+        self._style_keys: dict[str, object] = {}
         self._step = 0
         self._next_map_t = -math.inf
         self._next_scalar_t = -math.inf
@@ -209,6 +219,8 @@ class FleetLogger:
         scenario_name : str
             Shown as the recording name and in the event log.
         """
+        if not self.enabled:
+            return
         with self._lock:
             self._ids = [int(i) for i in vessel_ids]
             self._index = {v: k for k, v in enumerate(self._ids)}
@@ -229,6 +241,7 @@ class FleetLogger:
             self._edge_desired = np.asarray(desired, dtype=float)
             self._trail = [[] for _ in self._ids]
             self._trail_piece = 0
+            self._style_keys.clear()
             rec = self.rec
             colors = [E.vessel_color(v) for v in self._ids]
             names = [f"vessel {v}" for v in self._ids]
@@ -358,6 +371,8 @@ class FleetLogger:
         passed since the last map update, the errors and distances when
         ``scalar_period_s`` has; other calls return after a comparison.
         """
+        if not self.enabled:
+            return
         with self._lock:
             self.stats.states_in += 1
             self._step = int(step)
@@ -365,6 +380,9 @@ class FleetLogger:
             if t < self._last_t - _EPS:
                 # time went backwards: a new run on the same logger
                 self._next_map_t = self._next_scalar_t = self._next_link_t = -math.inf
+                self._style_keys.clear()
+                self._trail_piece += 1
+                self._trail = [[] for _ in self._trail]
             self._last_t = t
             do_map = t >= self._next_map_t - _EPS
             do_scalar = t >= self._next_scalar_t - _EPS
@@ -381,6 +399,13 @@ class FleetLogger:
                 self._log_scalars(pos, errors_m, body_errors_m)
                 self.stats.scalar_frames += 1
 
+    def _restyle(self, path: str, key: object) -> bool:
+        """True when the style of ``path`` must be (re)sent for ``key``."""
+        if self._style_keys.get(path) == key:
+            return False
+        self._style_keys[path] = key
+        return True
+
     def _log_map(
         self,
         pos: np.ndarray,
@@ -388,33 +413,53 @@ class FleetLogger:
         leader_m: tuple[float, float],
         link_state: Mapping[str, str] | None,
     ) -> None:
+        # Only the changing components are sent each frame; colours, sizes and
+        # labels are re-sent when they change (latest-at keeps the old ones).
         rec = self.rec
         n = len(pos)
         ids = self._ids if len(self._ids) == n else list(range(1, n + 1))
         ok = np.isfinite(pos).all(axis=1)
         leader = np.asarray(leader_m, dtype=float).reshape(2)
-        colors = np.array([E.vessel_color(v) for v in ids], dtype=np.uint8).reshape(-1, 3)
-        labels = [str(v) for v in ids]
         sel = np.flatnonzero(ok)
-        rec.log(
-            E.VESSELS,
-            rr.Points2D(pos[sel], colors=colors[sel], radii=0.45, labels=[labels[k] for k in sel], show_labels=True),
-        )
+        shown = tuple(ids[k] for k in sel)
+        colors = np.array([E.vessel_color(v) for v in shown], dtype=np.uint8).reshape(-1, 3)
+        if self._restyle(E.VESSELS, shown):
+            rec.log(
+                E.VESSELS,
+                rr.Points2D.from_fields(
+                    positions=pos[sel], colors=colors, radii=0.45, labels=[str(v) for v in shown], show_labels=True
+                ),
+            )
+        else:
+            rec.log(E.VESSELS, rr.Points2D.from_fields(positions=pos[sel]))
         if len(psi) == n:
-            okh = ok & np.isfinite(psi)
-            selh = np.flatnonzero(okh)
+            selh = np.flatnonzero(ok & np.isfinite(psi))
             vec = _HEADING_ARROW_M * np.stack([np.cos(psi[selh]), np.sin(psi[selh])], axis=1)
-            rec.log(E.HEADINGS, rr.Arrows2D(vectors=vec, origins=pos[selh], colors=colors[selh], radii=0.08))
+            hshown = tuple(ids[k] for k in selh)
+            if self._restyle(E.HEADINGS, hshown):
+                hcol = np.array([E.vessel_color(v) for v in hshown], dtype=np.uint8).reshape(-1, 3)
+                rec.log(E.HEADINGS, rr.Arrows2D.from_fields(vectors=vec, origins=pos[selh], colors=hcol, radii=0.08))
+            else:
+                rec.log(E.HEADINGS, rr.Arrows2D.from_fields(vectors=vec, origins=pos[selh]))
         if np.isfinite(leader).all():
-            rec.log(E.LEADER, rr.Points2D([leader], colors=[E.LEADER_COLOR], radii=0.55, labels=["leader"]))
+            if self._restyle(E.LEADER, 1):
+                rec.log(
+                    E.LEADER,
+                    rr.Points2D.from_fields(
+                        positions=[leader], colors=[E.LEADER_COLOR], radii=0.55, labels=["leader"], show_labels=True
+                    ),
+                )
+            else:
+                rec.log(E.LEADER, rr.Points2D.from_fields(positions=[leader]))
             if len(self._offsets) == n:
                 slots = leader[None, :] + self._offsets
-                rec.log(
-                    E.SLOTS,
-                    rr.Points2D(slots, colors=np.c_[colors, np.full(n, 90, dtype=np.uint8)], radii=0.6),
-                )
+                if self._restyle(E.SLOTS, n):
+                    scol = np.array([(*E.vessel_color(v), 90) for v in ids], dtype=np.uint8).reshape(-1, 4)
+                    rec.log(E.SLOTS, rr.Points2D.from_fields(positions=slots, colors=scol, radii=0.6))
+                else:
+                    rec.log(E.SLOTS, rr.Points2D.from_fields(positions=slots))
         self._log_links(pos, ok, leader, link_state)
-        self._log_trails(pos, ok)
+        self._log_trails(pos, ok, ids)
 
     def _log_links(
         self,
@@ -455,9 +500,12 @@ class FleetLogger:
                     continue
                 strips.append(np.stack([a, b]))
                 colors.append(E.link_color(None))
-        self.rec.log(E.LINKS, rr.LineStrips2D(strips, colors=colors, radii=0.07))
+        if self._restyle(E.LINKS, tuple(colors)):
+            self.rec.log(E.LINKS, rr.LineStrips2D.from_fields(strips=strips, colors=colors, radii=0.07))
+        else:
+            self.rec.log(E.LINKS, rr.LineStrips2D.from_fields(strips=strips))
 
-    def _log_trails(self, pos: np.ndarray, ok: np.ndarray) -> None:
+    def _log_trails(self, pos: np.ndarray, ok: np.ndarray, ids: list[int]) -> None:
         if len(self._trail) != len(pos):
             self._trail = [[] for _ in range(len(pos))]
         full = False
@@ -465,12 +513,13 @@ class FleetLogger:
             if ok[k]:
                 self._trail[k].append((float(pos[k, 0]), float(pos[k, 1])))
             full = full or len(self._trail[k]) >= E.TRAIL_PIECE_POINTS
-        ids = self._ids if len(self._ids) == len(pos) else list(range(1, len(pos) + 1))
         strips = [np.asarray(pts) if pts else np.zeros((0, 2)) for pts in self._trail]
-        self.rec.log(
-            E.trail_path(self._trail_piece),
-            rr.LineStrips2D(strips, colors=[E.vessel_color(v) for v in ids], radii=0.06),
-        )
+        path = E.trail_path(self._trail_piece)
+        if self._restyle(path, len(strips)):
+            tcol = [E.vessel_color(v) for v in ids]
+            self.rec.log(path, rr.LineStrips2D.from_fields(strips=strips, colors=tcol, radii=0.06))
+        else:
+            self.rec.log(path, rr.LineStrips2D.from_fields(strips=strips))
         if full:
             # freeze this piece (it keeps its last value) and start the next one
             self._trail_piece += 1
@@ -528,6 +577,8 @@ class FleetLogger:
         number of triggers can be counted back from the recording
         (:func:`viz.reader.read_recording`).
         """
+        if not self.enabled:
+            return
         with self._lock:
             v = int(vessel_id)
             self._style_vessel(v)
@@ -563,6 +614,8 @@ class FleetLogger:
         t = 0 for the first snapshot). Drops are plotted cumulatively per
         reason; queue depth and mean latency as given.
         """
+        if not self.enabled:
+            return
         with self._lock:
             self.stats.link_in += 1
             t = float(t_s)
@@ -652,6 +705,8 @@ class FleetLogger:
         step : int, optional
             Plant step; default: step of the latest state.
         """
+        if not self.enabled:
+            return
         with self._lock:
             lvl = _LEVELS.get(level.upper(), level)
             self._set_time(t_s, step)
@@ -660,7 +715,8 @@ class FleetLogger:
 
     def flush(self, timeout_s: float = 10.0) -> None:
         """Wait (at most ``timeout_s``) until logged data reached the sinks."""
-        self.rec.flush(timeout_sec=timeout_s)
+        if self.enabled:
+            self.rec.flush(timeout_sec=timeout_s)
 
 
 _LINK_RATE_FIELDS: dict[str, str] = {

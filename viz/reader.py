@@ -12,6 +12,7 @@ without starting a viewer::
 
 from __future__ import annotations
 
+import subprocess
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -20,6 +21,7 @@ import pyarrow as pa
 from rerun.chunk import RrdReader
 
 from viz import entities as E
+from viz._env import rerun_binary, rerun_env
 
 
 @dataclass
@@ -168,3 +170,79 @@ def read_recording(path: str | Path) -> RecordingSummary:
     summary.sim_time_max_s = None if t_max is None else t_max / 1e9
     summary.step_min, summary.step_max = s_min, s_max
     return summary
+
+
+def verify_recording(path: str | Path, *, timeout_s: float = 120.0) -> str:
+    """Run ``rerun rrd verify`` on a file (no viewer is started).
+
+    The native binary of the ``rerun_cli`` package is run directly (not the
+    Python wrapper), with analytics off.
+
+    Parameters
+    ----------
+    path : str or pathlib.Path
+        Recording to check.
+    timeout_s : float
+        Give up after this many seconds.
+
+    Returns
+    -------
+    str
+        The tool's combined output.
+
+    Raises
+    ------
+    RuntimeError
+        If the tool rejects the file (its output is in the message).
+    subprocess.TimeoutExpired
+        If it does not finish in time.
+    """
+    res = subprocess.run(  # noqa: S603 - fixed argv, no shell
+        [str(rerun_binary()), "rrd", "verify", str(path)],
+        env=rerun_env(),
+        stdin=subprocess.DEVNULL,
+        capture_output=True,
+        text=True,
+        timeout=timeout_s,
+        check=False,
+    )
+    out = (res.stdout or "") + (res.stderr or "")
+    if res.returncode != 0:
+        raise RuntimeError(f"rerun rrd verify {path} failed (exit {res.returncode}):\n{out}")
+    return out
+
+
+def merge_recordings(paths: list[Path], out: Path, *, timeout_s: float = 120.0) -> Path:
+    """Join the files written by several processes of one run (``rerun rrd merge``).
+
+    Parameters
+    ----------
+    paths : list[pathlib.Path]
+        Input ``.rrd`` files (same application and recording id).
+    out : pathlib.Path
+        Output file.
+    timeout_s : float
+        Give up after this many seconds.
+
+    Returns
+    -------
+    pathlib.Path
+        ``out``.
+
+    Raises
+    ------
+    RuntimeError
+        If the tool fails.
+    """
+    res = subprocess.run(  # noqa: S603 - fixed argv, no shell
+        [str(rerun_binary()), "rrd", "merge", "-o", str(out), *[str(p) for p in paths]],
+        env=rerun_env(),
+        stdin=subprocess.DEVNULL,
+        capture_output=True,
+        text=True,
+        timeout=timeout_s,
+        check=False,
+    )
+    if res.returncode != 0:
+        raise RuntimeError(f"rerun rrd merge failed (exit {res.returncode}):\n{res.stdout}{res.stderr}")
+    return Path(out)

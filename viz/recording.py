@@ -82,7 +82,7 @@ def _start_viewer() -> tuple[str, int]:
     ]
     proc = subprocess.Popen(  # noqa: S603 - fixed argv, no shell
         cmd,
-        env=rerun_env(),
+        env=rerun_env(viewer=True),
         stdin=subprocess.DEVNULL,
         stdout=subprocess.DEVNULL,
         stderr=subprocess.DEVNULL,

@@ -84,7 +84,7 @@ def view_run(run_dir: Path) -> int:
     cmd = viewer_command(rrd)
     proc = subprocess.Popen(  # noqa: S603 - fixed argv, no shell
         cmd,
-        env=rerun_env(),
+        env=rerun_env(viewer=True),
         stdin=subprocess.DEVNULL,
         start_new_session=True,
     )

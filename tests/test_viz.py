@@ -1,0 +1,534 @@
+"""Headless tests of the Rerun visualisation library (``viz``).
+
+No viewer is ever started: ``--viewer`` is only tested for its refusal, and the
+remote-viewer test uses the Rerun binary's windowless ``URL --save FILE`` mode.
+Every child process runs in its own session, on loopback, and is stopped.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import subprocess
+import sys
+import textwrap
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pytest
+import rerun as rr
+import rerun.blueprint as rrb
+from rerun.chunk import RrdReader
+
+from viz import entities as E
+from viz._env import display_available, rerun_env
+from viz.blueprint import fleet_blueprint
+from viz.cli import ViewerOptions, ViewerUnavailableError, add_viewer_args
+from viz.logger import FleetLogger
+from viz.reader import merge_recordings, read_recording, verify_recording
+from viz.recording import close_recording, open_recording, recording_id_for
+from viz.remote import RemoteCapture
+from viz.view import view_run
+
+PY = sys.executable
+TESTS = Path(__file__).resolve().parent
+
+IDS = [1, 2, 3, 4, 5]
+OFFSETS = {1: (0.0, 0.0), 2: (-5.0, 5.0), 3: (5.0, -5.0), 4: (-10.0, 10.0), 5: (10.0, -10.0)}
+EDGES = [(4, 2), (2, 1), (1, 3), (3, 5)]
+DT = 0.01
+DURATION = 20.0
+
+
+@dataclass
+class SyntheticRun:
+    """What the synthetic run logged."""
+
+    rrd: Path | None
+    steps: int
+    triggers: int
+    triggers_per_vessel: dict[int, int]
+    last_t: float
+    stats: object
+
+
+def _trigger_schedule(seed: int = 7) -> list[tuple[float, int, float | None, tuple[int, int]]]:
+    """Known triggers: per vessel, inter-event times in [0.05, 3] s, up to DURATION."""
+    rng = np.random.default_rng(seed)
+    out: list[tuple[float, int, float | None, tuple[int, int]]] = []
+    for v in IDS:
+        t, prev = float(rng.uniform(0.0, 0.2)), None
+        while t < DURATION:
+            s = (int(rng.integers(-15, 16)), int(rng.integers(-15, 16)))
+            out.append((t, v, None if prev is None else t - prev, s))
+            prev = t
+            t += float(rng.uniform(0.05, 3.0))
+    out.sort(key=lambda e: e[0])
+    return out
+
+
+def log_synthetic_run(rec: rr.RecordingStream, *, link_stats: bool = True) -> SyntheticRun:
+    """Log a 5-vessel, 20 s run at a 10 ms step with a known number of triggers.
+
+    Parameters
+    ----------
+    rec : rerun.RecordingStream
+        Destination.
+    link_stats : bool
+        Also log link statistics every 0.1 s.
+
+    Returns
+    -------
+    SyntheticRun
+        Counts of what was logged.
+    """
+    lg = FleetLogger(rec)
+    tt = np.linspace(0.0, DURATION, 401)
+    lg.log_setup(IDS, OFFSETS, EDGES, IDS, np.c_[tt, 5 * np.sin(0.1 * tt)], {"1-2": math.sqrt(50)}, "synthetic")
+    lg.log_event(0.0, "start", "INFO")
+    off = np.array([OFFSETS[v] for v in IDS])
+    init = np.array([[4.8, 5.8], [-1.1, 6.0], [5.0, 0.0], [-4.0, 6.0], [7.0, -6.0]])
+    schedule = _trigger_schedule()
+    k_trig = 0
+    steps = int(round(DURATION / DT)) + 1
+    links = [f"{a}->{b}" for a, b in EDGES] + [f"{b}->{a}" for a, b in EDGES]
+    sent = dict.fromkeys(links, 0)
+    t = 0.0
+    for k in range(steps):
+        t = k * DT
+        leader = np.array([t, 5 * np.sin(0.1 * t)])
+        slot = leader + off
+        pos = slot + (init - off) * math.exp(-t / 3.0)
+        err = pos - slot
+        psi = np.full(len(IDS), 0.1 * t)
+        c, s_ = math.cos(0.1 * t), math.sin(0.1 * t)
+        body = np.c_[c * err[:, 0] + s_ * err[:, 1], -s_ * err[:, 0] + c * err[:, 1]]
+        state = {key: ("down" if 8.0 < t < 9.0 and key == "1->3" else "delivering") for key in links}
+        state["1->2"] = "lossy"
+        while k_trig < len(schedule) and schedule[k_trig][0] <= t + 1e-12:
+            tt_, v, ie, idx = schedule[k_trig]
+            lg.log_trigger(tt_, v, ie, idx)
+            for key in links:
+                if key.startswith(f"{v}->"):
+                    sent[key] += 1
+            k_trig += 1
+        lg.log_state(t, k, pos, psi, (float(leader[0]), float(leader[1])), err, body, state)
+        if link_stats and k % 10 == 0:
+            lg.log_link_stats(
+                t,
+                {
+                    "links": {
+                        key: {
+                            "sent": n,
+                            "delivered": n - n // 10,
+                            "dropped": {"loss": n // 10},
+                            "bits_offered": 10 * n,
+                            "bits_delivered": 10 * (n - n // 10),
+                            "latency_mean_s": 0.004,
+                            "queue_max": 1,
+                        }
+                        for key, n in sent.items()
+                    },
+                    "total": {"sent": sum(sent.values()), "delivered": sum(sent.values())},
+                },
+            )
+        if k == 850:
+            lg.log_event(t, "link 1->3 down", "WARNING")
+    lg.log_event(t, "end", "INFO")
+    per: dict[int, int] = {}
+    for _, v, _, _ in schedule:
+        per[v] = per.get(v, 0) + 1
+    return SyntheticRun(
+        rrd=getattr(rec, "rrd_path", None),
+        steps=steps,
+        triggers=len(schedule),
+        triggers_per_vessel=per,
+        last_t=t,
+        stats=lg.stats,
+    )
+
+
+@pytest.fixture(autouse=True)
+def _headless(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setenv("CI", os.environ.get("CI", "true"))
+    monkeypatch.delenv("FORCE_RERUN_ANALYTICS", raising=False)
+
+
+@pytest.fixture(scope="module")
+def run_rrd(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, SyntheticRun]:
+    out = tmp_path_factory.mktemp("viz") / "run" / "recording.rrd"
+    rec = open_recording("usvfleet", recording_id_for("test-synthetic"), ViewerOptions(rrd=out))
+    run = log_synthetic_run(rec)
+    close_recording(rec)
+    return out, run
+
+
+# --------------------------------------------------------------------- file
+
+
+def test_rrd_verify_accepts_the_recording(run_rrd: tuple[Path, SyntheticRun]) -> None:
+    path, _ = run_rrd
+    out = verify_recording(path, timeout_s=120)
+    assert "verified without error" in out
+
+
+def test_reader_entities_triggers_and_time(run_rrd: tuple[Path, SyntheticRun]) -> None:
+    path, run = run_rrd
+    s = read_recording(path)
+    assert s.application_id == "usvfleet"
+    assert s.recording_id == recording_id_for("test-synthetic")
+    expected = {
+        "/map/earth",
+        "/map/earth/vessels",
+        "/map/earth/headings",
+        "/map/earth/slots",
+        "/map/earth/leader",
+        "/map/earth/leader_path",
+        "/map/earth/links",
+        "/map/earth/trails/0",
+        "/errors/norm",
+        "/errors/body/surge",
+        "/errors/body/sway",
+        "/distances/actual",
+        "/distances/desired",
+        "/events",
+        "/network/messages_per_s/sent",
+        "/network/bits_per_s/delivered",
+        "/network/drops/loss",
+        "/network/queue_max",
+        "/network/latency_ms",
+        *{f"/triggers/{v}" for v in IDS},
+        *{f"/inter_event/{v}" for v in IDS},
+        *{f"/indices/{v}" for v in IDS},
+    }
+    assert expected <= set(s.entity_paths), expected - set(s.entity_paths)
+    assert s.trigger_events == run.triggers
+    assert s.triggers_per_vessel == run.triggers_per_vessel
+    # the first trigger of each vessel has no inter-event time
+    assert s.rows_under("inter_event") == run.triggers - len(IDS)
+    assert s.rows_under("indices") == run.triggers
+    assert s.sim_time_min_s == pytest.approx(0.0)
+    assert s.sim_time_max_s == pytest.approx(DURATION)
+    assert s.step_min == 0 and s.step_max == run.steps - 1
+    assert {E.SIM_TIME, E.STEP} <= set(s.timelines)
+    assert s.num_blueprints == 1
+    assert s.rows_per_entity["/events"] == 4  # setup, start, link down, end
+
+
+def test_throttling_rows(run_rrd: tuple[Path, SyntheticRun]) -> None:
+    path, run = run_rrd
+    s = read_recording(path)
+    n_map = int(round(DURATION / 0.1)) + 1
+    n_scalar = int(round(DURATION / 0.05)) + 1
+    assert run.stats.map_frames == n_map
+    assert run.stats.scalar_frames == n_scalar
+    assert s.rows_per_entity["/map/earth/vessels"] == n_map
+    assert s.rows_per_entity["/errors/norm"] == n_scalar
+    # trails come in bounded pieces that together hold every map frame
+    pieces = [e for e in s.entity_paths if e.startswith("/map/earth/trails/")]
+    assert len(pieces) == math.ceil(n_map / (E.TRAIL_PIECE_POINTS - 1)) or len(pieces) >= 2
+    assert sum(s.rows_per_entity[p] for p in pieces) == n_map
+
+
+def test_every_temporal_row_has_both_timelines(run_rrd: tuple[Path, SyntheticRun]) -> None:
+    path, _ = run_rrd
+    for chunk in RrdReader(path).stream():
+        if chunk.is_static or chunk.entity_path == "/__properties":
+            continue
+        assert E.SIM_TIME in chunk.timeline_names, chunk.entity_path
+        assert E.STEP in chunk.timeline_names, chunk.entity_path
+
+
+def _scalar_rows(path: Path, entity: str) -> tuple[np.ndarray, list[list[float]]]:
+    times: list[float] = []
+    values: list[list[float]] = []
+    for chunk in RrdReader(path).stream():
+        if chunk.entity_path != entity or chunk.is_static:
+            continue
+        b = chunk.to_record_batch()
+        col = next(n for n in b.schema.names if n.endswith("Scalars:scalars"))
+        times += (b.column(E.SIM_TIME).cast("int64").to_numpy() / 1e9).tolist()
+        values += b.column(col).to_pylist()
+    order = np.argsort(times)
+    return np.asarray(times)[order], [values[i] for i in order]
+
+
+def test_values_round_trip(run_rrd: tuple[Path, SyntheticRun]) -> None:
+    path, _ = run_rrd
+    t, v = _scalar_rows(path, "/distances/desired")
+    assert all(row == pytest.approx([math.sqrt(50)]) for row in v)
+    t, v = _scalar_rows(path, "/distances/actual")
+    assert len(v[0]) == len(EDGES)
+    assert v[-1] == pytest.approx([math.sqrt(50)] * len(EDGES), abs=0.01)  # converged at 20 s
+    t, v = _scalar_rows(path, "/triggers/3")
+    assert all(row == [3.0] for row in v)
+    # derived rates: delivered = 90 % of sent, bits = 10 per message
+    t, sent = _scalar_rows(path, "/network/messages_per_s/sent")
+    _, bits = _scalar_rows(path, "/network/bits_per_s/offered")
+    assert len(sent) > 10 and len(sent[0]) == 2 * len(EDGES)
+    assert np.allclose(np.asarray(bits), 10 * np.asarray(sent))
+    assert np.all(np.asarray(sent) >= 0)
+
+
+# ---------------------------------------------------------------- blueprint
+
+
+def test_blueprint_builds_and_is_sent(tmp_path: Path) -> None:
+    for ids in (IDS, list(range(1, 51))):
+        bp = fleet_blueprint(ids, map_bounds=(-10.0, 50.0, -20.0, 20.0))
+        assert isinstance(bp, rrb.Blueprint)
+    out = tmp_path / "bp.rrd"
+    rec = open_recording("usvfleet", "bp-test", ViewerOptions(rrd=out))
+    rec.send_blueprint(fleet_blueprint(IDS))
+    close_recording(rec)
+    reader = RrdReader(out)
+    assert len(reader.blueprints()) == 1
+    verify_recording(out)
+
+
+# ---------------------------------------------------------------------- cli
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="usvfleet-test")
+    add_viewer_args(p)
+    return p
+
+
+def test_flags_and_options(tmp_path: Path) -> None:
+    p = _parser()
+    default = tmp_path / "recording.rrd"
+    o = ViewerOptions.from_args(p.parse_args([]), default)
+    assert o == ViewerOptions(rrd=default)
+    assert ViewerOptions.from_args(p.parse_args(["--no-rrd"]), default).rrd is None
+    assert ViewerOptions.from_args(p.parse_args(["--rrd", "x.rrd"]), default).rrd == Path("x.rrd")
+    url = "rerun+http://127.0.0.1:9876/proxy"
+    o = ViewerOptions.from_args(p.parse_args(["--connect", url, "--serve", "--serve-port", "9999"]), None)
+    assert (o.connect, o.serve, o.serve_port, o.rrd) == (url, True, 9999, None)
+    assert ViewerOptions.from_args(p.parse_args(o.to_argv()), None) == o
+    assert not ViewerOptions().enabled
+    for bad in (["--connect", "http://127.0.0.1:9876/proxy"], ["--connect", "rerun+http://h:1/x"],
+                ["--rrd", "a", "--no-rrd"], ["--serve-port", "0"]):
+        with pytest.raises(SystemExit):
+            p.parse_args(bad)
+
+
+def test_viewer_without_display_fails_fast() -> None:
+    env = rerun_env()
+    env.pop("DISPLAY", None)
+    env.pop("WAYLAND_DISPLAY", None)
+    code = textwrap.dedent(
+        """
+        import argparse
+        from viz.cli import add_viewer_args
+        p = argparse.ArgumentParser(prog="usvfleet run")
+        add_viewer_args(p)
+        p.parse_args(["--viewer"])
+        print("NOT REFUSED")
+        """
+    )
+    t0 = time.monotonic()
+    res = subprocess.run([PY, "-c", code], env=env, capture_output=True, text=True, timeout=60, check=False)
+    elapsed = time.monotonic() - t0
+    assert res.returncode == 2, res.stdout + res.stderr
+    assert "NOT REFUSED" not in res.stdout
+    assert "--viewer" in res.stderr and "no display" in res.stderr and "--serve" in res.stderr
+    assert elapsed < 20
+
+
+def test_viewer_refused_in_process(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.delenv("DISPLAY", raising=False)
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    if display_available():
+        pytest.skip("this platform always has a display")
+    t0 = time.monotonic()
+    with pytest.raises(ViewerUnavailableError, match="no display"):
+        ViewerOptions.from_args(argparse.Namespace(viewer=True), None)
+    with pytest.raises(ViewerUnavailableError):
+        open_recording("usvfleet", "x", ViewerOptions(viewer=True))
+    assert time.monotonic() - t0 < 1.0
+
+
+def test_disabled_recording_is_a_cheap_no_op() -> None:
+    rec = open_recording("usvfleet", "nothing", ViewerOptions())
+    assert not rec.is_enabled()
+    lg = FleetLogger(rec)
+    lg.log_setup(IDS, OFFSETS, EDGES, IDS, np.zeros((2, 2)), {}, "none")
+    lg.log_trigger(0.0, 1, None, (1, 2))
+    close_recording(rec)
+
+
+# -------------------------------------------------------------------- view
+
+
+def test_view_run_without_recording(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    assert view_run(tmp_path / "missing") == 2
+    assert "no recording" in capsys.readouterr().err
+
+
+def test_view_run_without_display_prints_command(
+    run_rrd: tuple[Path, SyntheticRun], monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    path, _ = run_rrd
+    monkeypatch.delenv("DISPLAY", raising=False)
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    if display_available():
+        pytest.skip("this platform always has a display")
+
+    def no_popen(*a: object, **k: object) -> None:
+        raise AssertionError("a viewer must not be started without a display")
+
+    monkeypatch.setattr(subprocess, "Popen", no_popen)
+    assert view_run(path.parent) == 0
+    out = capsys.readouterr().out
+    assert str(path.resolve()) in out and "--bind 127.0.0.1" in out
+
+
+# ------------------------------------------------------- several processes
+
+
+_CHILD = textwrap.dedent(
+    """
+    import sys
+    sys.path.insert(0, {tests!r})
+    from pathlib import Path
+    from viz.cli import ViewerOptions
+    from viz.recording import open_recording, close_recording
+    import test_viz
+    opts = ViewerOptions(serve=True, rrd=Path({rrd!r}))
+    rec = open_recording("usvfleet", {rid!r}, opts)
+    run = test_viz.log_synthetic_run(rec, link_stats=False)
+    rec.flush(timeout_sec=30)
+    print("LOGGED", run.triggers, flush=True)
+    sys.stdin.readline()          # wait until the test lets us close
+    close_recording(rec)
+    print("CLOSED", flush=True)
+    """
+)
+
+
+def _kill_group(proc: subprocess.Popen[str]) -> None:
+    if proc.poll() is None:
+        try:
+            os.killpg(proc.pid, 9)
+        except ProcessLookupError:
+            pass
+        proc.wait(timeout=10)
+
+
+class _Lines:
+    """Read a child's stream on a thread so that every wait has a deadline."""
+
+    def __init__(self, stream: object) -> None:
+        import queue
+        import threading
+
+        self.q: queue.Queue[str] = queue.Queue()
+        self.seen: list[str] = []
+
+        def pump() -> None:
+            for line in stream:  # type: ignore[attr-defined]
+                self.q.put(line)
+            self.q.put("")
+
+        threading.Thread(target=pump, daemon=True).start()
+
+    def wait_for(self, prefix: str, timeout_s: float) -> str | None:
+        import queue
+
+        deadline = time.monotonic() + timeout_s
+        while (left := deadline - time.monotonic()) > 0:
+            try:
+                line = self.q.get(timeout=left)
+            except queue.Empty:
+                return None
+            if line == "":
+                return None
+            self.seen.append(line)
+            if line.startswith(prefix):
+                return line
+        return None
+
+
+def test_serve_joined_by_a_remote_viewer(tmp_path: Path) -> None:
+    """A served run is joined from another process; it receives every trigger."""
+    rid = recording_id_for("test-serve")
+    code = _CHILD.format(tests=str(TESTS), rrd=str(tmp_path / "own.rrd"), rid=rid)
+    server = subprocess.Popen(
+        [PY, "-c", code],
+        env=rerun_env(),
+        stdin=subprocess.PIPE,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,
+    )
+    got = tmp_path / "remote.rrd"
+    try:
+        assert server.stderr is not None and server.stdout is not None and server.stdin is not None
+        err, out = _Lines(server.stderr), _Lines(server.stdout)
+        line = err.wait_for("Rerun gRPC server: ", 60)
+        assert line is not None, "no URL printed:\n" + "".join(err.seen)
+        url = line.split(": ", 1)[1].strip()
+        assert url.startswith("rerun+http://127.0.0.1:")
+        line = out.wait_for("LOGGED", 120)
+        assert line is not None, "".join(err.seen)
+        n_triggers = int(line.split()[1])
+        with RemoteCapture(url, got) as cap:
+            assert cap.wait_connected(timeout_s=30), cap.log_text()
+            server.stdin.write("\n")
+            server.stdin.flush()
+            assert out.wait_for("CLOSED", 60) is not None, "".join(err.seen)
+            assert cap.wait_closed(timeout_s=30) is not None, "the remote viewer did not see the end"
+        assert server.wait(timeout=30) == 0
+    finally:
+        _kill_group(server)
+    s = read_recording(got)
+    assert s.recording_id == rid
+    assert s.trigger_events == n_triggers
+    assert s.sim_time_max_s == pytest.approx(DURATION)
+    own = read_recording(tmp_path / "own.rrd")
+    assert own.trigger_events == n_triggers
+    assert "/map/earth/vessels" in s.entity_paths
+
+
+def test_processes_sharing_a_recording_id_merge(tmp_path: Path) -> None:
+    rid = recording_id_for("test-merge")
+    a, b = tmp_path / "a.rrd", tmp_path / "b.rrd"
+    rec_a = open_recording("usvfleet", rid, ViewerOptions(rrd=a))
+    run = log_synthetic_run(rec_a, link_stats=False)
+    close_recording(rec_a)
+    rec_b = open_recording("usvfleet", rid, ViewerOptions(rrd=b))
+    lg = FleetLogger(rec_b, send_blueprint=False)
+    lg.log_link_stats(1.0, {"links": {"1->2": {"sent": 10, "delivered": 9, "dropped": {"queue": 1}}}})
+    lg.log_link_stats(2.0, {"links": {"1->2": {"sent": 20, "delivered": 18, "dropped": {"queue": 2}}}})
+    close_recording(rec_b)
+    merged = merge_recordings([a, b], tmp_path / "merged.rrd")
+    s = read_recording(merged)
+    assert len(RrdReader(merged).recordings()) == 1
+    assert s.trigger_events == run.triggers
+    assert "/network/drops/queue" in s.entity_paths and "/map/earth/vessels" in s.entity_paths
+
+
+# -------------------------------------------------------------- telemetry
+
+
+def test_rerun_tools_write_no_analytics(tmp_path: Path, run_rrd: tuple[Path, SyntheticRun]) -> None:
+    path, _ = run_rrd
+    home = tmp_path / "home"
+    home.mkdir()
+    env = rerun_env({k: v for k, v in os.environ.items() if k not in ("CI", "XDG_CONFIG_HOME", "XDG_DATA_HOME")})
+    env["HOME"] = str(home)
+    assert env["CI"] and "FORCE_RERUN_ANALYTICS" not in env
+    from viz._env import rerun_binary
+
+    res = subprocess.run(
+        [str(rerun_binary()), "rrd", "verify", str(path)], env=env, capture_output=True, text=True, timeout=120,
+        check=False,
+    )
+    assert res.returncode == 0, res.stderr
+    assert list(home.rglob("*")) == [], "the rerun binary wrote analytics files"
+    assert "anonymous usage data" not in res.stdout + res.stderr
