@@ -27,7 +27,11 @@ A message offered at step time ``t_s`` goes through, in this order:
    after the send step.
 
 A message accepted by a link keeps the fate drawn when it was offered, even
-if the link changes before it arrives. Every random draw comes from the
+if the link changes before it arrives. Draws are made in the order of the
+list above and stop at the first loss; so the Gilbert-Elliott chain moves
+once per message that reaches the loss stage (not for messages cut, queued
+out, jammed or out of range), as tc-netem's chain moves once per packet it
+sees. Every random draw comes from the
 link's own generator seeded by ``SeedSequence([seed, src, dst])`` and is made
 only for impairments that are switched on, so a pass-through link (profile
 ``ideal``) makes no draw at all, and the fate of every message depends only

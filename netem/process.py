@@ -2,21 +2,26 @@
 
 ``python -m netem.process --run-dir DIR --router EP --run-id ID [--clock lockstep|paced]``
 
-It subscribes to ``radio/tx/*`` (what vessels and the leader transmit) and to
-``truth/tick`` (the plant's clock and ground truth, for position-coupled
-links). On the tick of step k it
+It subscribes to ``radio/tx/*`` (what vessels and the leader transmit),
+``truth/tick`` (ground truth at each step, for position-coupled links) and the
+step completions ``cmd/*`` and ``done/leader`` (which say how many
+transmissions each participant made). Once step k-1 is completely reported, it
 
 1. hands the transmissions of step k-1 to the link model (sorted by sender, so
    that the fate of every message is the same as in the in-process runtime),
-   with the positions of step k-1 (the send time);
+   with the true positions of step k-1 (the send time);
 2. applies the schedule and delivers every message due at step k on
    ``radio/rx/<dst>/<src>`` (payload unchanged or corrupted by the model),
    followed by ``radio/sync/<dst>`` with the count, for every vessel.
 
-In lockstep it first waits until it has received exactly the number of step
-k-1 transmissions announced by the tick, so no message is lost or late below
-the emulator (reliable Zenoh with BLOCK congestion control). Transport-level
-anomalies are counted apart (``transport`` in the final statistics).
+Waiting for the step completions instead of the plant's next tick keeps the
+link off the critical path (vessel -> link -> vessel runs in parallel with
+vessel -> plant -> vessel). In lockstep no message can be lost or late below
+the emulator: the link waits for exactly the announced number of
+transmissions, carried by reliable Zenoh with BLOCK congestion control.
+Transport-level anomalies are counted apart (``transport`` in the final
+statistics). In paced mode the link serves step k when the plant's tick of k
+arrives, with every transmission received so far.
 
 At the end it writes ``DIR/radio.csv`` (the per-message fate log) and publishes
 its counters on ``stats/final/link``; during the run it publishes them on
@@ -35,7 +40,7 @@ import numpy as np
 from usvfleet import defaults as D
 from usvfleet.build import build_agent, radio_links
 from usvfleet.links import make_link_model, write_fate_log
-from usvfleet.proc import RX_ATT, STEP, STOP_STEP, SYNC, TICK_HEAD, FleetProcess, add_process_args, run_main, sender_of
+from usvfleet.proc import CMD, DONE, RX_ATT, STEP, STOP_STEP, SYNC, TICK_HEAD, FleetProcess, add_process_args, run_main, sender_of
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -70,13 +75,17 @@ class LinkProcess:
         self.steps = 0
         fp.subscribe(fp.keys.radio_tx_all, "tx")
         fp.subscribe(fp.keys.truth("tick"), "tick")
+        # step completions tell how many transmissions each participant made at a step
+        fp.subscribe(fp.keys.cmd_all, "cmd")
+        fp.subscribe(fp.keys.done("leader"), "done")
 
     def run(self) -> int:
         fp = self.fp
-        pending: dict[int, list[tuple[int, bytes]]] = {}  # send step -> [(src, payload)]
-        positions: dict[int, tuple[float, float]] | None = None
-        waiting_tick: tuple[int, float, int, dict] | None = None
-        last_stats = 0.0
+        self.pending: dict[int, list[tuple[int, bytes]]] = {}  # send step -> [(src, payload)]
+        self.positions: dict[int, dict[int, tuple[float, float]]] = {}  # step -> true positions
+        self.reported: dict[int, list[int]] = {}  # step -> [participants done, tx announced]
+        self.next_k = 0  # next step whose deliveries are due
+        self.last_stats = 0.0
         fp.announce()
         status = "stopped"
         while not fp.stop.is_set():
@@ -90,11 +99,22 @@ class LinkProcess:
                 if k is None:
                     self.transport["tx_malformed"] += 1
                     continue
+                if k < self.next_k - 1:
+                    self.transport["tx_late"] += 1  # paced mode: its step was already served
                 self.transport["tx_received"] += 1
-                pending.setdefault(k, []).append((src, payload))
+                self.pending.setdefault(k, []).append((src, payload))
+            elif kind in ("cmd", "done"):
+                try:
+                    k, ntx = (CMD.unpack(payload)[0], CMD.unpack(payload)[3]) if kind == "cmd" else DONE.unpack(payload)
+                except struct.error:
+                    fp.counters.malformed += 1
+                    continue
+                r = self.reported.setdefault(k, [0, 0])
+                r[0] += 1
+                r[1] += ntx
             elif kind == "tick":
                 try:
-                    k, t, tx_prev = TICK_HEAD.unpack_from(payload)
+                    k, t, _ = TICK_HEAD.unpack_from(payload)
                 except struct.error:
                     fp.counters.malformed += 1
                     continue
@@ -105,49 +125,65 @@ class LinkProcess:
                 if body.size != 2 + 3 * self.n:
                     fp.counters.malformed += 1
                     continue
-                new_pos = {0: (float(body[0]), float(body[1]))}
+                pos = {0: (float(body[0]), float(body[1]))}
                 for i in range(self.n):
-                    new_pos[i + 1] = (float(body[2 + 3 * i]), float(body[3 + 3 * i]))
-                waiting_tick = (k, t, tx_prev, new_pos)
+                    pos[i + 1] = (float(body[2 + 3 * i]), float(body[3 + 3 * i]))
+                self.positions[k] = pos
+                if not fp.lockstep:
+                    self._serve(k, sends_before=k)
+                    continue
             else:
                 continue
-            if waiting_tick is None:
-                continue
-            k, t, tx_prev, new_pos = waiting_tick
-            if fp.lockstep and k > 0 and len(pending.get(k - 1, ())) < tx_prev:
-                continue  # transmissions of step k-1 still in flight below the emulator
-            waiting_tick = None
-            # 1. transmissions of earlier steps, in a deterministic order
-            for ks in sorted(s for s in pending if s < k):
-                t_send = ks * self.dt
-                for src, data in sorted(pending.pop(ks), key=lambda e: e[0]):
-                    if positions is None:
-                        positions = new_pos
-                    for dst in self.dsts[src]:
-                        self.model.send(t_send, src, dst, data, self.info_bits, positions)
-            positions = new_pos
-            # 2. schedule and deliveries of step k
-            for text in self.model.advance(t):
-                self.events.append({"t_s": t, "text": text})
-            counts = dict.fromkeys(range(1, self.n + 1), 0)
-            for order, d in enumerate(self.model.deliver_due(t)):
-                self.pub_rx[(d.dst, d.src)].put(d.payload, attachment=RX_ATT.pack(k, order))
-                counts[d.dst] += 1
-            for j, c in counts.items():
-                self.pub_sync[j].put(SYNC.pack(k, c))
-            self.steps = k + 1
-            now = time.perf_counter()
-            if now - last_stats > 0.5:
-                last_stats = now
-                self.pub_stats.put(json.dumps({"t_s": t, "counters": self.model.counters(),
-                                               "link_state": _link_state(self.model)}).encode())
+            if fp.lockstep:
+                self._serve_ready()
         counters = self.model.counters()
         write_fate_log(fp.run_dir / "radio.csv", self.model.fate_rows())
-        fp.publish_final({"name": "link", "status": status, "steps": self.steps, "network": counters,
-                          "transport": {**self.transport, "malformed_ticks": fp.counters.malformed},
+        fp.publish_final({"name": "link", "status": status, "steps": self.next_k, "network": counters,
+                          "transport": {**self.transport, "malformed": fp.counters.malformed},
                           "events": self.events, "declared_keys": fp.declared_keys})
         time.sleep(0.05)
         return 0
+
+    def _serve_ready(self) -> None:
+        """Lockstep: serve every step whose previous step is completely reported."""
+        participants = self.n + 1  # vessels and the leader
+        while True:
+            k = self.next_k
+            if k == 0:
+                if 0 not in self.positions:
+                    return
+            else:
+                r = self.reported.get(k - 1)
+                if r is None or r[0] < participants or len(self.pending.get(k - 1, ())) < r[1] or (k - 1) not in self.positions:
+                    return  # transmissions of step k-1 still in flight below the emulator
+                del self.reported[k - 1]
+            self._serve(k, sends_before=k)
+
+    def _serve(self, k: int, sends_before: int) -> None:
+        """Hand the transmissions of steps < ``sends_before`` to the model, then deliver step ``k``."""
+        t = k * self.dt
+        for ks in sorted(s for s in self.pending if s < sends_before):
+            t_send = ks * self.dt
+            pos = self.positions.get(ks) or self.positions[max(self.positions)]
+            for src, data in sorted(self.pending.pop(ks), key=lambda e: e[0]):
+                for dst in self.dsts[src]:
+                    self.model.send(t_send, src, dst, data, self.info_bits, pos)
+        for old in [s for s in self.positions if s < k]:
+            del self.positions[old]
+        for text in self.model.advance(t):
+            self.events.append({"t_s": t, "text": text})
+        counts = dict.fromkeys(range(1, self.n + 1), 0)
+        for order, d in enumerate(self.model.deliver_due(t)):
+            self.pub_rx[(d.dst, d.src)].put(d.payload, attachment=RX_ATT.pack(k, order))
+            counts[d.dst] += 1
+        for j, c in counts.items():
+            self.pub_sync[j].put(SYNC.pack(k, c))
+        self.next_k = k + 1
+        now = time.perf_counter()
+        if now - self.last_stats > 0.5:
+            self.last_stats = now
+            self.pub_stats.put(json.dumps({"t_s": t, "counters": self.model.counters(),
+                                           "link_state": _link_state(self.model)}).encode())
 
 
 def _link_state(model) -> dict[str, str]:

@@ -324,3 +324,55 @@ def test_record_fates_off_keeps_counters():
     step_run(emulator, 1000, every_link([(1, 2)]))
     assert emulator.fate_rows() == []
     assert emulator.counters()["total"]["sent"] == 1000
+
+
+# ------------------------------------------------------------------ invariants
+from hypothesis import given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
+
+_probability = st.sampled_from([0.0, 0.05, 0.3, 1.0])
+
+
+@settings(max_examples=40, deadline=None)
+@given(
+    params=st.fixed_dictionaries(
+        {
+            "rate_bps": st.sampled_from([math.inf, 500.0, 3000.0]),
+            "overhead_bits": st.integers(0, 64),
+            "queue_limit": st.integers(1, 4),
+            "queue_policy": st.sampled_from(["fifo", "latest"]),
+            "delay_s": st.sampled_from([0.0, 0.013, 0.05]),
+            "jitter_s": st.sampled_from([0.0, 0.02]),
+            "jitter_distribution": st.sampled_from(["uniform", "normal", "pareto", "paretonormal"]),
+            "loss_model": st.sampled_from(["none", "bernoulli", "gilbert-elliott"]),
+            "loss": _probability,
+            "ge_p": _probability,
+            "duplicate": _probability,
+            "reorder": _probability,
+            "in_order": st.booleans(),
+            "corrupt": _probability,
+            "range_m": st.sampled_from([math.inf, 60.0]),
+        }
+    ),
+    seed=st.integers(0, 2**16),
+)
+def test_every_message_has_one_fate_and_arrives_after_its_step(params, seed):
+    emulator = LinkEmulator(NetworkConfig.model_validate({"default": params}), [(1, 2), (2, 1)], seed, DT, is_valid)
+    deliveries, _ = step_run(
+        emulator, 300, lambda k: [(1, 2, encode(k % 31, 5)), (2, 1, encode(5, k % 31))], lambda k: {1: (0.0, 0.0), 2: (k * 0.3, 0.0)}
+    )
+    deliveries += emulator.deliver_due(1e3)
+    rows = emulator.fate_rows()
+    counters = emulator.counters()
+    for name, c in counters["links"].items():
+        assert c["sent"] == 300 == c["delivered"] + sum(c["dropped"].values()) + c["waiting"]
+        mine = [r for r in rows if f"{r['src']}->{r['dst']}" == name and r["fate"] != "duplicate"]
+        seqs = sorted(r["seq"] for r in mine)  # one fate per message; a waiting one has none yet
+        assert seqs == list(range(300 - c["waiting"]))
+    assert all(d.deliver_s >= d.send_s + DT - 1e-9 for d in deliveries)
+    assert all(abs(d.deliver_s / DT - round(d.deliver_s / DT)) < 1e-6 for d in deliveries)
+    assert len(deliveries) == counters["total"]["delivered"] + counters["total"]["duplicated"]
+    if params["in_order"]:
+        for link in [(1, 2), (2, 1)]:
+            seqs = [d.seq for d in deliveries if (d.src, d.dst) == link]
+            assert seqs == sorted(seqs)
