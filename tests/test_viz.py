@@ -229,7 +229,9 @@ def test_throttling_rows(run_rrd: tuple[Path, SyntheticRun]) -> None:
     assert s.rows_per_entity["/errors/norm"] == n_scalar
     # trails come in bounded pieces that together hold every map frame
     pieces = [e for e in s.entity_paths if e.startswith("/map/earth/trails/")]
-    assert len(pieces) == math.ceil(n_map / (E.TRAIL_PIECE_POINTS - 1)) or len(pieces) >= 2
+    per_piece = E.TRAIL_PIECE_POINTS - 1  # each later piece starts at the previous one's last point
+    assert len(pieces) == 1 + math.ceil((n_map - E.TRAIL_PIECE_POINTS) / per_piece)
+    assert s.rows_per_entity["/map/earth/trails/0"] == E.TRAIL_PIECE_POINTS
     assert sum(s.rows_per_entity[p] for p in pieces) == n_map
 
 
@@ -511,6 +513,21 @@ def test_processes_sharing_a_recording_id_merge(tmp_path: Path) -> None:
     assert len(RrdReader(merged).recordings()) == 1
     assert s.trigger_events == run.triggers
     assert "/network/drops/queue" in s.entity_paths and "/map/earth/vessels" in s.entity_paths
+    _, rates = _scalar_rows(merged, "/network/messages_per_s/sent")
+    assert rates == [pytest.approx([10.0]), pytest.approx([10.0])]  # 10/1 s, then (20-10)/1 s
+
+
+def test_leader_broadcasts_counted_apart(tmp_path: Path) -> None:
+    out = tmp_path / "leader.rrd"
+    rec = open_recording("usvfleet", "leader", ViewerOptions(rrd=out))
+    lg = FleetLogger(rec)
+    lg.log_setup(IDS, OFFSETS, EDGES, IDS, np.zeros((2, 2)), {}, "leader")
+    lg.log_trigger(0.5, 0, None, (5, 0))
+    lg.log_trigger(0.6, 2, None, (1, 1))
+    lg.log_trigger(0.7, 2, 0.1, None)
+    close_recording(rec)
+    s = read_recording(out)
+    assert (s.trigger_events, s.leader_broadcasts, s.triggers_per_vessel) == (2, 1, {2: 2})
 
 
 # -------------------------------------------------------------- telemetry

@@ -568,6 +568,8 @@ class FleetLogger:
             Time since that vessel's previous trigger; None for the first one.
         index_xy : tuple[int, int] or None
             Quantizer indices (s_x, s_y) it transmitted, if known.
+            ``vessel_id`` 0 logs a leader broadcast; the reader counts those
+            apart from the vessels' triggers.
         step : int, optional
             Plant step of the trigger; default: step of the latest state.
 
@@ -638,9 +640,12 @@ class FleetLogger:
             dt = t - prev_t
             order = self._link_order
 
-            def rate(field: str, cur: Mapping[str, Any], prev: Mapping[str, float]) -> float:
+            def rate(field: str, cur: Mapping[str, Any], prev: Mapping[str, float] | None) -> float:
                 if field not in cur or dt <= 0:
                     return math.nan
+                if prev is None:
+                    # first sight of this link: average since t = 0
+                    return float(cur[field]) / t if t > 0 else math.nan
                 return (float(cur[field]) - float(prev.get(field, 0.0))) / dt
 
             rows: dict[str, list[float]] = {p: [] for p in _LINK_RATE_FIELDS}
@@ -648,7 +653,7 @@ class FleetLogger:
             latency: list[float] = []
             for key in order:
                 cur = links.get(key, {})
-                prev = self._prev_links.get(key, {})
+                prev = self._prev_links.get(key) if self._prev_link_t is not None else {}
                 for path, field in _LINK_RATE_FIELDS.items():
                     rows[path].append(rate(field, cur, prev))
                 queue.append(float(cur.get("queue_max", cur.get("queue_depth", math.nan))))

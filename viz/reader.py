@@ -43,9 +43,12 @@ class RecordingSummary:
     static_rows_per_entity : dict[str, int]
         Static rows per entity path.
     trigger_events : int
-        Temporal rows under ``/triggers/<id>``: one per logged trigger.
+        Temporal rows under ``/triggers/<id>`` for vessel ids >= 1: one per
+        logged trigger.
     triggers_per_vessel : dict[int, int]
         The same count per vessel id.
+    leader_broadcasts : int
+        Rows under ``/triggers/0`` (leader broadcasts, not counted above).
     timelines : list[str]
         Timeline names found (``sim_time``, ``step``, ``log_time``...).
     sim_time_min_s, sim_time_max_s : float or None
@@ -64,6 +67,7 @@ class RecordingSummary:
     static_rows_per_entity: dict[str, int] = field(default_factory=dict)
     trigger_events: int = 0
     triggers_per_vessel: dict[int, int] = field(default_factory=dict)
+    leader_broadcasts: int = 0
     timelines: list[str] = field(default_factory=list)
     sim_time_min_s: float | None = None
     sim_time_max_s: float | None = None
@@ -148,7 +152,10 @@ def read_recording(path: str | Path) -> RecordingSummary:
         m = E.TRIGGER_ENTITY_RE.match(ent)
         if m:
             vid = int(m.group(1))
-            summary.triggers_per_vessel[vid] = summary.triggers_per_vessel.get(vid, 0) + chunk.num_rows
+            if vid == 0:
+                summary.leader_broadcasts += chunk.num_rows
+            else:
+                summary.triggers_per_vessel[vid] = summary.triggers_per_vessel.get(vid, 0) + chunk.num_rows
         names = chunk.timeline_names
         timelines.update(names)
         if E.SIM_TIME in names or E.STEP in names:
