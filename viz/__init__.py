@@ -13,7 +13,13 @@ Public API
 :func:`viz.view.view_run`
     ``usvfleet view DIR``.
 :func:`viz.reader.read_recording`
-    Summary of an ``.rrd`` file (entities, rows, trigger count, time range).
+    Summary of an ``.rrd`` file (entities, rows, trigger count, time range);
+    :func:`viz.reader.verify_recording` and :func:`viz.reader.merge_recordings`
+    run ``rerun rrd verify`` / ``rerun rrd merge`` safely.
+:class:`viz.remote.RemoteCapture`
+    Join a ``--serve`` run from another process as a viewer would, headless.
+:mod:`viz.entities`
+    Entity paths, timelines and colours of a recording.
 
 Submodules are imported lazily so that ``import viz`` stays cheap.
 """
@@ -26,8 +32,9 @@ if TYPE_CHECKING:
     from viz.blueprint import fleet_blueprint
     from viz.cli import ViewerOptions, ViewerUnavailableError, add_viewer_args
     from viz.logger import FleetLogger
-    from viz.reader import RecordingSummary, read_recording
+    from viz.reader import RecordingSummary, merge_recordings, read_recording, verify_recording
     from viz.recording import FleetRecording, close_recording, open_recording, recording_id_for
+    from viz.remote import RemoteCapture
     from viz.view import view_run
 
 _EXPORTS = {
@@ -43,6 +50,9 @@ _EXPORTS = {
     "view_run": "viz.view",
     "read_recording": "viz.reader",
     "RecordingSummary": "viz.reader",
+    "verify_recording": "viz.reader",
+    "merge_recordings": "viz.reader",
+    "RemoteCapture": "viz.remote",
 }
 
 __all__ = sorted(_EXPORTS)

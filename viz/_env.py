@@ -21,7 +21,7 @@ import os
 import socket
 import sys
 import time
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from pathlib import Path
 
 LOOPBACK = "127.0.0.1"
@@ -141,7 +141,7 @@ def free_loopback_port() -> int:
         return int(s.getsockname()[1])
 
 
-def wait_for_port(host: str, port: int, timeout_s: float) -> bool:
+def wait_for_port(host: str, port: int, timeout_s: float, alive: Callable[[], bool] | None = None) -> bool:
     """Wait until a TCP port accepts connections.
 
     Parameters
@@ -152,6 +152,8 @@ def wait_for_port(host: str, port: int, timeout_s: float) -> bool:
         Port to connect to.
     timeout_s : float
         Give up after this many seconds.
+    alive : callable, optional
+        Give up as soon as this returns False (e.g. the server process died).
 
     Returns
     -------
@@ -160,6 +162,8 @@ def wait_for_port(host: str, port: int, timeout_s: float) -> bool:
     """
     deadline = time.monotonic() + timeout_s
     while time.monotonic() < deadline:
+        if alive is not None and not alive():
+            return False
         try:
             with socket.create_connection((host, port), timeout=0.2):
                 return True

@@ -12,6 +12,7 @@ them with ``rerun rrd merge``) or all stream to one viewer or proxy.
 from __future__ import annotations
 
 import logging
+import os
 import subprocess
 import sys
 import uuid
@@ -27,6 +28,8 @@ _log = logging.getLogger(__name__)
 _NAMESPACE = uuid.UUID("4d1c6f3a-7b5e-4a8e-9a61-0d2f3c5b7e19")
 VIEWER_START_TIMEOUT_S = 15.0
 """How long to wait for a locally started viewer to accept connections."""
+VIEWER_SETTLE_S = 1.5
+"""How long a just-started viewer must stay alive to count as started."""
 
 
 class FleetRecording(rr.RecordingStream):
@@ -88,7 +91,15 @@ def _start_viewer() -> tuple[str, int]:
         stderr=subprocess.DEVNULL,
         start_new_session=True,
     )
-    if not wait_for_port(LOOPBACK, port, VIEWER_START_TIMEOUT_S) or proc.poll() is not None:
+    up = wait_for_port(LOOPBACK, port, VIEWER_START_TIMEOUT_S, alive=lambda: proc.poll() is None)
+    if up:
+        # The viewer listens before it opens its window; a broken display makes
+        # it exit right after. Give it a moment so that the failure is seen here.
+        try:
+            proc.wait(timeout=VIEWER_SETTLE_S)
+        except subprocess.TimeoutExpired:
+            pass
+    if not up or proc.poll() is not None:
         if proc.poll() is None:
             proc.terminate()
             try:
@@ -98,7 +109,8 @@ def _start_viewer() -> tuple[str, int]:
                 proc.wait(timeout=5)
         raise ViewerUnavailableError(
             f"the Rerun viewer did not start within {VIEWER_START_TIMEOUT_S:.0f} s "
-            f"(exit status {proc.returncode}); use --serve or --rrd instead"
+            f"or it exited (status {proc.returncode}; is DISPLAY={os.environ.get('DISPLAY', '')!r} "
+            "usable?); use --serve or --rrd instead"
         )
     return f"rerun+http://{LOOPBACK}:{port}/proxy", proc.pid
 

@@ -45,9 +45,10 @@ def viewer_command(rrd: Path) -> list[str]:
     return [str(rerun_binary()), "--bind", LOOPBACK, "--port", "auto", str(Path(rrd).resolve())]
 
 
-def _print_instructions(rrd: Path, out: TextIO) -> None:
+def _print_instructions(rrd: Path, out: TextIO, *, reason: str | None = None) -> None:
     abs_rrd = Path(rrd).resolve()
-    print(f"usvfleet view: {no_display_reason()}; not starting a viewer.", file=out)
+    if reason:
+        print(f"usvfleet view: {reason}; not starting a viewer.", file=out)
     print("Open the recording on a machine with a display:", file=out)
     print(f"  {shlex.join(viewer_command(abs_rrd))}", file=out)
     print("or, after copying the file there (pip install 'rerun-sdk~=0.41.0'):", file=out)
@@ -66,9 +67,10 @@ def view_run(run_dir: Path) -> int:
     Returns
     -------
     int
-        0 when the viewer ran (its own exit status is not an error) or when no
-        display exists and the command to use elsewhere was printed; 2 when
-        there is no recording (the message goes to standard error).
+        0 when the viewer ran and was closed, or when no display exists and the
+        command to use elsewhere was printed; 1 when the viewer failed (e.g. an
+        unusable ``DISPLAY``; the command is printed too); 2 when there is no
+        recording (the message goes to standard error).
     """
     rrd = recording_path(Path(run_dir))
     if not rrd.is_file():
@@ -79,7 +81,7 @@ def view_run(run_dir: Path) -> int:
         )
         return 2
     if not display_available():
-        _print_instructions(rrd, sys.stdout)
+        _print_instructions(rrd, sys.stdout, reason=no_display_reason())
         return 0
     cmd = viewer_command(rrd)
     proc = subprocess.Popen(  # noqa: S603 - fixed argv, no shell
@@ -89,9 +91,14 @@ def view_run(run_dir: Path) -> int:
         start_new_session=True,
     )
     try:
-        proc.wait()
+        status = proc.wait()
     except KeyboardInterrupt:
         _stop_group(proc)
+        return 0
+    if status != 0:
+        print(f"usvfleet view: the Rerun viewer exited with status {status}.", file=sys.stderr)
+        _print_instructions(rrd, sys.stderr)
+        return 1
     return 0
 
 
