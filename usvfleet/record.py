@@ -15,7 +15,7 @@
 ``timeseries.npz``: ``t`` (K,), ``positions`` (K,N,2), ``headings`` (K,N),
 ``leader`` (K,2), ``commands`` (K,N,2) (u_r, r_r applied over [t_k, t_k+1)),
 ``errors`` (K,N,2) = eta_i - eta_id - eta0, ``neighbor_distances`` (K,E),
-``edges`` (E,2), ``vessel_ids`` (N,), ``trigger_times_<id>`` per vessel.
+``edges`` (E,2), ``vessel_ids`` (N,), ``offsets`` (N,2), ``trigger_times_<id>`` per vessel.
 """
 
 from __future__ import annotations
@@ -95,17 +95,43 @@ class RunRecorder:
         return out
 
     def save(self, out_dir: Path, summary: dict[str, Any]) -> None:
+        """Write ``timeseries.npz`` and ``summary.json``."""
+        self.save_timeseries(out_dir)
+        write_summary(Path(out_dir) / "summary.json", summary)
+
+    def save_timeseries(self, out_dir: Path) -> None:
+        """Write the rows recorded so far to ``out_dir/timeseries.npz`` (atomically)."""
+        out_dir = Path(out_dir)
         out_dir.mkdir(parents=True, exist_ok=True)
         k = self.rows
         arrays = {
             "t": self.t[:k], "positions": self.positions[:k], "headings": self.headings[:k], "leader": self.leader[:k],
             "commands": self.commands[:k], "errors": self.errors(), "neighbor_distances": self.neighbor_distances(),
             "edges": np.array(self.edges, dtype=int).reshape(-1, 2), "vessel_ids": np.arange(1, self.n + 1),
+            "offsets": self.offsets,
         }
         for i, tt in self.trigger_times.items():
             arrays[f"trigger_times_{i}"] = np.array(tt)
-        np.savez_compressed(out_dir / "timeseries.npz", **arrays)
-        write_summary(out_dir / "summary.json", summary)
+        tmp = out_dir / "timeseries.tmp.npz"
+        np.savez_compressed(tmp, **arrays)
+        tmp.replace(out_dir / "timeseries.npz")
+
+    @classmethod
+    def load(cls, path: Path) -> "RunRecorder":
+        """Rebuild a recorder from a ``timeseries.npz`` (the fleet launcher uses it)."""
+        with np.load(path) as z:
+            pos = z["positions"]
+            k, n = pos.shape[0], pos.shape[1]
+            rec = cls(n, max(k - 1, 0), z["offsets"], [tuple(int(v) for v in e) for e in z["edges"]])
+            rec.t[:k] = z["t"]
+            rec.positions[:k] = pos
+            rec.headings[:k] = z["headings"]
+            rec.leader[:k] = z["leader"]
+            rec.commands[:k] = z["commands"]
+            rec.rows = k
+            for i in range(1, n + 1):
+                rec.trigger_times[i] = [float(x) for x in z[f"trigger_times_{i}"]]
+        return rec
 
 
 def write_summary(path: Path, summary: dict[str, Any]) -> None:

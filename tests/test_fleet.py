@@ -1,0 +1,251 @@
+"""Fleet runtime: real OS processes, real Zenoh sessions on 127.0.0.1.
+
+Every test runs ``usvfleet run`` as a subprocess in its own process group,
+bounds it in time, and checks afterwards that none of the processes it started
+is left (children are found by the ``USVFLEET_PARENT_PID`` the launcher gives them).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import zenoh
+
+from usvfleet import scenario as S
+from usvfleet.inproc import simulate
+from usvfleet.supervisor import pid_alive
+from usvfleet.transport import Keys, client_config
+
+pytestmark = pytest.mark.fleet
+
+RUN_TIMEOUT_S = 240
+
+
+def children_of(launcher_pid: int) -> list[int]:
+    """PIDs of live processes started by the launcher ``launcher_pid``."""
+    found = []
+    for d in Path("/proc").iterdir():
+        if not d.name.isdigit():
+            continue
+        try:
+            env = (d / "environ").read_bytes()
+        except OSError:
+            continue
+        if f"USVFLEET_PARENT_PID={launcher_pid}".encode() in env.split(b"\0") and pid_alive(int(d.name)):
+            found.append(int(d.name))
+    return found
+
+
+def start_run(out: Path, *extra: str, duration: float = 10.0) -> subprocess.Popen:
+    argv = [sys.executable, "-m", "usvfleet.cli", "run", "--scenario", "paper", "--duration", str(duration),
+            "--out", str(out), "--no-figures", "--quiet", *extra]
+    return subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, start_new_session=True,
+                            env={**os.environ, "CI": "true"})
+
+
+def finish(proc: subprocess.Popen, timeout_s: float = RUN_TIMEOUT_S) -> tuple[int, str, str]:
+    try:
+        out, err = proc.communicate(timeout=timeout_s)
+    except subprocess.TimeoutExpired:
+        os.killpg(proc.pid, signal.SIGKILL)
+        out, err = proc.communicate()
+        raise AssertionError(f"run did not finish in {timeout_s} s:\n{err.decode()[-3000:]}") from None
+    return proc.returncode, out.decode(), err.decode()
+
+
+def assert_no_leftovers(launcher_pid: int, timeout_s: float = 10.0) -> None:
+    deadline = time.monotonic() + timeout_s
+    while children_of(launcher_pid):
+        if time.monotonic() > deadline:
+            left = children_of(launcher_pid)
+            for pid in left:  # clean up what the test started, then fail
+                try:
+                    os.killpg(os.getpgid(pid), signal.SIGKILL)
+                except OSError:
+                    pass
+            raise AssertionError(f"processes left behind: {left}")
+        time.sleep(0.05)
+
+
+def clock_started(out: Path) -> bool:
+    log = out / "logs" / "plant.log"
+    return log.exists() and "clock started" in log.read_text()
+
+
+def wait_for(pred, timeout_s: float, what: str) -> None:
+    deadline = time.monotonic() + timeout_s
+    while not pred():
+        if time.monotonic() > deadline:
+            raise AssertionError(f"timed out waiting for {what}")
+        time.sleep(0.05)
+
+
+@pytest.fixture(scope="module")
+def lockstep_runs(tmp_path_factory) -> tuple[Path, Path]:
+    """Two lockstep fleet runs of the paper scenario with one seed (10 s simulated)."""
+    outs = []
+    for n in range(2):
+        out = tmp_path_factory.mktemp(f"fleet{n}")
+        proc = start_run(out)
+        code, _, err = finish(proc)
+        assert code == 0, err[-3000:]
+        assert_no_leftovers(proc.pid)
+        outs.append(out)
+    return outs[0], outs[1]
+
+
+def test_fleet_equals_inprocess(lockstep_runs, tmp_path):
+    fleet_dir, _ = lockstep_runs
+    sc = S.load("paper").with_overrides(duration_s=10.0)
+    ref = simulate(sc, tmp_path / "inproc")
+    fleet = json.loads((fleet_dir / "summary.json").read_text())
+    assert fleet["runtime"] == "fleet" and fleet["status"] == "completed"
+    assert fleet["steps"] == 1000
+    za = np.load(fleet_dir / "timeseries.npz")
+    zb = np.load(tmp_path / "inproc" / "timeseries.npz")
+    assert za["positions"].shape == zb["positions"].shape
+    assert np.abs(za["positions"] - zb["positions"]).max() <= 1e-9
+    assert np.abs(za["headings"] - zb["headings"]).max() <= 1e-9
+    for i in range(1, 6):
+        assert fleet[str(i)]["trigger_times_s"] == ref.summary[str(i)]["trigger_times_s"]
+        assert fleet[str(i)]["triggers"] > 5
+        assert fleet[str(i)]["messages_sent"] == ref.summary[str(i)]["messages_sent"]
+        assert fleet[str(i)]["bits_sent"] == 10 * fleet[str(i)]["messages_sent"]
+    assert fleet["network"]["total"]["sent"] == ref.summary["network"]["total"]["sent"]
+    assert fleet["network"]["total"]["delivered"] == fleet["network"]["total"]["sent"]  # ideal links
+    assert fleet["transport"]["tx_late"] == 0 and fleet["transport"]["tx_malformed"] == 0
+
+
+def test_two_lockstep_runs_identical(lockstep_runs):
+    a, b = (json.loads((d / "summary.json").read_text()) for d in lockstep_runs)
+    volatile = {"wall_s", "plant_wall_s", "realtime_factor", "processes"}
+    assert {k: v for k, v in a.items() if k not in volatile} == {k: v for k, v in b.items() if k not in volatile}
+    assert (lockstep_runs[0] / "radio.csv").read_text() == (lockstep_runs[1] / "radio.csv").read_text()
+
+
+def test_agents_never_subscribe_to_truth(lockstep_runs):
+    summary = json.loads((lockstep_runs[0] / "summary.json").read_text())
+    run = json.loads((lockstep_runs[0] / "run.json").read_text())
+    keys = Keys(run["run_id"])
+    truth = zenoh.KeyExpr(keys.truth())
+    for i in range(1, 6):
+        declared = summary["processes"][f"vessel-{i}"]["declared_keys"]
+        assert keys.onboard(i) in declared and keys.sense(i) in declared
+        for key in declared:
+            assert keys.agent_allowed(key, i), key
+            assert not zenoh.KeyExpr(key).intersects(truth), key
+            assert "truth" not in key
+    # the link emulator, by contrast, reads truth (position-coupled links)
+    assert keys.truth("tick") in summary["processes"]["link"]["declared_keys"]
+
+
+def test_kill_one_agent_mid_run(tmp_path):
+    out = tmp_path / "killed"
+    proc = start_run(out, duration=600.0)
+    try:
+        wait_for(lambda: clock_started(out), 90, "clock start")
+        launcher = proc.pid
+
+        def vessel3() -> int | None:
+            for pid in children_of(launcher):
+                try:
+                    if b"--vessel\x003\x00" in Path(f"/proc/{pid}/cmdline").read_bytes():
+                        return pid
+                except OSError:
+                    pass
+            return None
+
+        wait_for(lambda: vessel3() is not None, 60, "vessel-3")
+        time.sleep(2.0)  # let the clock run
+        os.kill(vessel3(), signal.SIGKILL)
+        code, _, err = finish(proc, 120)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+    assert code == 1
+    assert "vessel-3" in err and "SIGKILL" in err
+    assert_no_leftovers(proc.pid)
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["status"] == "failed" and "vessel-3" in summary["error"]
+    assert summary["steps"] > 0  # what was recorded so far is kept
+    assert (out / "timeseries.npz").exists()
+    assert summary["3"].get("lost") is True
+
+
+def test_sigint_stops_cleanly_and_keeps_results(tmp_path):
+    out = tmp_path / "interrupted"
+    proc = start_run(out, duration=600.0)
+    try:
+        wait_for(lambda: clock_started(out), 90, "clock start")
+        time.sleep(2.0)
+        os.kill(proc.pid, signal.SIGINT)  # what Ctrl-C sends to the launcher
+        code, _, err = finish(proc, 120)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+    assert code == 130, err[-2000:]
+    assert_no_leftovers(proc.pid)
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["status"] == "interrupted"
+    assert (out / "timeseries.npz").exists()
+
+
+def test_invalid_scenario_exits_2_before_any_process(tmp_path):
+    bad = tmp_path / "bad.toml"
+    text = S.load("paper").to_toml().replace("levels = 31", "levels = 30")
+    bad.write_text(text)
+    out = tmp_path / "never"
+    proc = subprocess.run([sys.executable, "-m", "usvfleet.cli", "run", "--scenario", str(bad), "--out", str(out)],
+                          capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 2
+    assert "quantizer.levels" in proc.stderr and "odd" in proc.stderr
+    assert not out.exists()
+
+
+def test_malformed_radio_payload_is_counted_and_dropped(tmp_path):
+    out = tmp_path / "malformed"
+    proc = start_run(out, duration=20.0)
+    try:
+        wait_for(lambda: (out / "run.json").exists(), 60, "run.json")
+        run = json.loads((out / "run.json").read_text())
+        keys = Keys(run["run_id"])
+        wait_for(lambda: clock_started(out), 90, "clock start")
+        with zenoh.open(client_config(run["router"])) as s:
+            time.sleep(1.0)
+            for _ in range(5):  # no attachment / wrong attachment: rejected before decoding
+                s.put(keys.radio_rx(1, 2), b"\xff\xff\xff")
+            s.put(keys.onboard(2), b"short")  # malformed on-board sample
+            time.sleep(0.5)
+        code, _, err = finish(proc)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+    assert code == 0, err[-2000:]
+    assert_no_leftovers(proc.pid)
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["1"]["malformed_rx"] >= 5
+    assert summary["2"]["malformed_rx"] >= 1
+    assert summary["status"] == "completed"
+
+
+def test_paced_mode_reports_realtime_factor(tmp_path):
+    out = tmp_path / "paced"
+    proc = start_run(out, "--clock", "paced", "--speed", "2", duration=4.0)
+    code, _, err = finish(proc)
+    assert code == 0, err[-2000:]
+    assert_no_leftovers(proc.pid)
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["clock"] == "paced" and summary["speed"] == 2.0
+    assert summary["steps"] == 400
+    assert summary["realtime_factor"] > 0.5  # paced at 2x: it cannot run much faster than asked
+    assert summary["realtime_factor"] < 2.5
+    assert summary["late_steps"] is not None and 0 <= summary["late_steps"] <= 400
+    assert sum(summary[str(i)]["triggers"] for i in range(1, 6)) > 10

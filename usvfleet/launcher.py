@@ -1,0 +1,316 @@
+"""``usvfleet run``: start the fleet runtime, watch it, collect its results, stop it cleanly.
+
+Sequence: validate the scenario (exit 2 before any process starts) → write
+``DIR/scenario.toml`` → start the router (unless ``--router``) and wait for its
+ready file → start the link emulator, the leader, one process per vessel and
+the plant, each in its own process group → the plant waits for every
+participant's liveliness token, then runs the clock → the launcher shows a
+progress line, collects every process's final statistics and writes
+``DIR/summary.json`` (the same schema as ``simulate``, ``runtime: "fleet"``).
+
+Ctrl-C, SIGTERM, a crashed child (reported by name, exit code 1) or a failed
+start all go through one shutdown path: SIGTERM to every process group, SIGKILL
+after the grace period; the plant writes the steps done so far before it exits,
+and the partial summary is written with ``status`` telling what happened.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import threading
+import time
+import uuid
+from pathlib import Path
+from typing import Any
+
+import zenoh
+
+from . import defaults as D
+from . import scenario as S
+from .inproc import n_steps_of
+from .record import RunRecorder, write_summary
+from .router import wait_ready_file
+from .supervisor import ProcessGroup
+from .transport import EndpointError, Keys, client_config, open_session, validate_endpoint
+
+EXIT_FAILED = 1
+EXIT_INVALID = 2
+EXIT_INTERRUPTED = 130
+
+
+class Collector:
+    """Listens to the run's statistics: final figures of every process and progress."""
+
+    def __init__(self, session: zenoh.Session, keys: Keys) -> None:
+        self.lock = threading.Lock()
+        self.finals: dict[str, dict[str, Any]] = {}
+        self.progress: dict[str, Any] = {}
+        self.link: dict[str, Any] = {}
+        self.triggers = 0
+        self._subs = [
+            session.declare_subscriber(keys.stats("final/*"), self._on_final),
+            session.declare_subscriber(keys.stats("progress"), self._on_json("progress")),
+            session.declare_subscriber(keys.stats("link"), self._on_json("link")),
+            session.declare_subscriber(keys.stats("trigger/*"), self._on_trigger),
+        ]
+
+    def _on_final(self, sample: zenoh.Sample) -> None:
+        try:
+            data = json.loads(sample.payload.to_bytes())
+        except ValueError:
+            return
+        with self.lock:
+            self.finals[str(sample.key_expr).rsplit("/", 1)[-1]] = data
+
+    def _on_json(self, attr: str):
+        def cb(sample: zenoh.Sample) -> None:
+            try:
+                data = json.loads(sample.payload.to_bytes())
+            except ValueError:
+                return
+            with self.lock:
+                setattr(self, attr, data)
+
+        return cb
+
+    def _on_trigger(self, _sample: zenoh.Sample) -> None:
+        with self.lock:
+            self.triggers += 1
+
+    def close(self) -> None:
+        for s in self._subs:
+            try:
+                s.undeclare()
+            except Exception:  # noqa: BLE001
+                pass
+
+
+def _run_id(name: str) -> str:
+    safe = "".join(c if c.isalnum() or c in "-_." else "-" for c in name)[:40]
+    return f"{safe}-{uuid.uuid4().hex[:8]}"
+
+
+def cmd_run(args: argparse.Namespace) -> int:
+    from .cli import _default_out, load_scenario_with_overrides, print_summary, write_run_figures
+
+    sc = load_scenario_with_overrides(args)  # ScenarioError -> exit 2 in the CLI, nothing started yet
+    if args.router is not None:
+        try:
+            validate_endpoint(args.router, allow_remote=args.allow_remote)
+        except EndpointError as err:
+            print(f"usvfleet: --router: {err}", file=sys.stderr)
+            return EXIT_INVALID
+    if args.speed is not None and not args.speed > 0:
+        print("usvfleet: --speed: must be > 0", file=sys.stderr)
+        return EXIT_INVALID
+    out = Path(args.out or _default_out("fleet", sc.name))
+    result = launch(sc, out, clock=args.clock, speed=args.speed, router=args.router, allow_remote=args.allow_remote,
+                    progress=not args.quiet, viewer_args=args)
+    summary = result["summary"]
+    if summary is not None and summary.get("status") == "completed" and not args.no_figures:
+        write_run_figures(out, sc)
+    if summary is not None and summary.get("vessel_ids") is not None and result["code"] == 0:
+        print_summary(summary, out)
+    elif result["error"]:
+        print(f"usvfleet: {result['error']}", file=sys.stderr)
+        print(f"usvfleet: partial results kept in {out}", file=sys.stderr)
+    return result["code"]
+
+
+def launch(sc: S.Scenario, out: Path, *, clock: str = "lockstep", speed: float = 1.0, router: str | None = None,
+           allow_remote: bool = False, progress: bool = False, viewer_args: argparse.Namespace | None = None,
+           grace_s: float | None = None) -> dict[str, Any]:
+    """Run the fleet for ``sc`` into ``out``; return ``{"code", "summary", "error"}``."""
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "scenario.toml").write_text(sc.to_toml())
+    for stale in ("timeseries.npz", "summary.json", "plant.json", "radio.csv", "run.json"):
+        (out / stale).unlink(missing_ok=True)
+    fp = S.resolve(sc)
+    run_id = _run_id(sc.name)
+    keys = Keys(run_id)
+    group = ProcessGroup(out / "logs", grace_s if grace_s is not None else D.get("fleet.grace_s"))
+    group.install_signal_handlers()
+    py = sys.executable
+    code = 0
+    error = ""
+    status = "completed"
+    wall0 = time.perf_counter()
+    collector: Collector | None = None
+    try:
+        if router is None:
+            ready = out / "logs" / "router.ready.json"
+            ready.unlink(missing_ok=True)
+            group.spawn("router", [py, "-m", "usvfleet.router", "--listen", "tcp/127.0.0.1:0", "--ready-file", str(ready)])
+            try:
+                endpoint = str(wait_ready_file(ready, D.get("fleet.start_timeout_s"))["endpoint"])
+            except (TimeoutError, OSError, ValueError) as err:
+                failure = group.first_failure()
+                raise _RunFailed(f"router did not start: {failure.describe() if failure else err}") from None
+        else:
+            endpoint = router
+        write_summary(out / "run.json", {"run_id": run_id, "router": endpoint, "launcher_pid": os.getpid(),
+                                         "clock": clock, "speed": speed, "vessels": fp.n})
+        common = ["--run-dir", str(out), "--router", endpoint, "--run-id", run_id, "--clock", clock, "--speed", str(speed)]
+        if allow_remote:
+            common.append("--allow-remote")
+        with open_session(client_config(endpoint, allow_remote=allow_remote)) as session:
+            collector = Collector(session, keys)
+            viz = _start_viz(group, py, common, viewer_args, out, sc)
+            group.spawn("link", [py, "-m", "netem.process", *common])
+            group.spawn("leader", [py, "-m", "agents.process", "--leader", *common])
+            for i in range(1, fp.n + 1):
+                group.spawn(f"vessel-{i}", [py, "-m", "agents.process", "--vessel", str(i), *common])
+            group.spawn("plant", [py, "-m", "plant.process", *common])
+            status, error = _watch(group, collector, sc, progress, wall0)
+            # the other processes finish by themselves after the plant's stop marker
+            expected = {"link", "leader"} | {f"vessel-{i}" for i in range(1, fp.n + 1)}
+            _wait_finals(collector, expected, 5.0 if status == "completed" else 0.0)
+            if status != "completed":
+                group.shutdown()
+                _wait_finals(collector, expected, 1.0)
+            else:
+                _wait_exit(group, [n for n in group.children if n not in ("router", viz)], 10.0)
+                group.shutdown()
+                failure = group.first_failure()
+                if failure is not None:
+                    status, error = "failed", failure.describe()
+            collector.close()
+    except _RunFailed as err:
+        status, error = "failed", str(err)
+    except KeyboardInterrupt:
+        status, error = "interrupted", "interrupted"
+    finally:
+        group.shutdown()
+    code = {"completed": 0, "interrupted": EXIT_INTERRUPTED}.get(status, EXIT_FAILED)
+    summary = build_summary(sc, out, collector, status, error, time.perf_counter() - wall0, clock, speed)
+    if summary is not None:
+        write_summary(out / "summary.json", summary)
+    return {"code": code, "summary": summary, "error": error}
+
+
+class _RunFailed(RuntimeError):
+    pass
+
+
+def _start_viz(group: ProcessGroup, py: str, common: list[str], viewer_args, out: Path, sc: S.Scenario) -> str | None:
+    """Start the viewer process if the viz package provides one (it never gates the clock)."""
+    try:
+        from viz.process import viz_argv
+    except ImportError:
+        return None
+    argv = viz_argv(viewer_args, out)
+    if argv is None:
+        return None
+    group.spawn("viz", [py, "-m", "viz.process", *common, *argv])
+    return "viz"
+
+
+def _watch(group: ProcessGroup, collector: Collector, sc: S.Scenario, progress: bool, wall0: float) -> tuple[str, str]:
+    """Wait for the plant to finish; stop at the first crash or signal."""
+    n_steps = n_steps_of(sc)
+    last_print = 0.0
+    tty = sys.stderr.isatty()
+    while True:
+        group.wait(0.2)
+        if group.stop_requested:
+            return "interrupted", "interrupted by signal"
+        failure = group.first_failure()
+        if failure is not None:
+            return "failed", failure.describe()
+        rc = group.returncodes().get("plant")
+        if rc == 0:
+            if progress:
+                _print_progress(collector, n_steps, sc.dt_s, wall0, tty, final=True)
+            return "completed", ""
+        now = time.perf_counter()
+        if progress and now - last_print >= (0.5 if tty else 5.0):
+            last_print = now
+            _print_progress(collector, n_steps, sc.dt_s, wall0, tty)
+
+
+def _print_progress(collector: Collector, n_steps: int, dt: float, wall0: float, tty: bool, final: bool = False) -> None:
+    with collector.lock:
+        prog = dict(collector.progress)
+        link = dict(collector.link)
+    t = n_steps * dt if final else prog.get("t_s", 0.0)
+    wall = time.perf_counter() - wall0
+    tot = (link.get("counters") or {}).get("total", {})
+    dropped = tot.get("dropped", {})
+    ndrop = sum(dropped.values()) if isinstance(dropped, dict) else dropped
+    line = (f"t={t:7.2f}/{n_steps * dt:g} s  {t / wall if wall > 0 else 0:5.1f}x real time  "
+            f"triggers {collector.triggers}  radio sent {tot.get('sent', 0)} ({tot.get('bits_offered', 0)} bit)  "
+            f"dropped {ndrop}  late steps {prog.get('late_steps', 0)}")
+    if tty:
+        print("\r" + line, end="\n" if final else "", file=sys.stderr, flush=True)
+    else:
+        print(line, file=sys.stderr, flush=True)
+
+
+def _wait_finals(collector: Collector, names: set[str], timeout_s: float) -> None:
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        with collector.lock:
+            if names <= set(collector.finals):
+                return
+        time.sleep(0.02)
+
+
+def _wait_exit(group: ProcessGroup, names: list[str], timeout_s: float) -> None:
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        rcs = group.returncodes()
+        if all(rcs.get(n) is not None for n in names):
+            return
+        group.wait(0.05)
+
+
+def build_summary(sc: S.Scenario, out: Path, collector: Collector | None, status: str, error: str, wall_s: float,
+                  clock: str, speed: float) -> dict[str, Any] | None:
+    """The shared summary schema from the plant's time series and the processes' final figures."""
+    fp = S.resolve(sc)
+    finals = dict(collector.finals) if collector is not None else {}
+    ts = out / "timeseries.npz"
+    plant_info: dict[str, Any] = {}
+    if (out / "plant.json").exists():
+        plant_info = json.loads((out / "plant.json").read_text())
+    header: dict[str, Any] = {"scenario": sc.name, "runtime": "fleet", "status": status}
+    if error:
+        header["error"] = error
+    if not ts.exists():
+        return {**header, "duration_s": 0.0, "dt_s": sc.dt_s, "seed": sc.seed, "wall_s": wall_s, "clock": clock}
+    rec = RunRecorder.load(ts)
+    for i in range(1, fp.n + 1):
+        f = finals.get(f"vessel-{i}")
+        if f is not None:
+            rec.trigger_times[i] = list(f["trigger_times_s"])
+    rec.save_timeseries(out)  # with the trigger instants the vessels reported
+    steps = max(rec.rows - 1, 0)
+    summary = rec.summary(
+        **header, clock=clock, speed=speed if clock == "paced" else None, duration_s=steps * sc.dt_s, dt_s=sc.dt_s,
+        seed=sc.seed, wall_s=wall_s, steps=steps, plant_wall_s=plant_info.get("wall_s"),
+        realtime_factor=plant_info.get("realtime_factor"), late_steps=plant_info.get("late_steps"),
+        late_commands=plant_info.get("late_commands"),
+    )
+    for i in range(1, fp.n + 1):
+        f = finals.get(f"vessel-{i}", {})
+        s = summary[str(i)]
+        s["messages_sent"] = f.get("messages_sent")
+        s["bits_sent"] = f.get("bits_sent")
+        s["malformed_rx"] = f.get("malformed_rx")
+        s["tau_min_s"] = fp.vessel(i).tau_min_s
+        if not f:
+            s["lost"] = True  # no final figures: the process died
+    lf = finals.get("leader", {})
+    summary["leader"] = {"messages_sent": lf.get("messages_sent"), "bits_sent": lf.get("bits_sent")}
+    link = finals.get("link", {})
+    summary["network"] = link.get("network", {})
+    summary["transport"] = link.get("transport", {})
+    summary["events"] = link.get("events", [])
+    summary["processes"] = {
+        name: {"cpu_s": f.get("cpu_s"), "max_rss_mb": f.get("max_rss_mb"), "declared_keys": f.get("declared_keys", [])}
+        for name, f in sorted(finals.items())
+    }
+    return summary

@@ -1,0 +1,174 @@
+"""What every fleet process shares: arguments, scenario, session, wire formats, stop flag.
+
+A fleet process is started by the launcher as::
+
+    python -m <module> --run-dir DIR --router tcp/127.0.0.1:PORT --run-id ID [--clock lockstep|paced] [--speed X] [--name N]
+
+It reads the run's scenario from ``DIR/scenario.toml`` (written and validated by
+the launcher), opens one client session, declares a liveliness token
+``alive/<name>`` once its subscriptions exist, and stops cleanly on SIGTERM or
+SIGINT (session closed, results written).
+
+Wire formats (little endian, ``struct``), all on keys of :class:`usvfleet.transport.Keys`:
+
+============== ========================== ==========================================
+key            format                     fields
+============== ========================== ==========================================
+clock          ``<Qd``                    step k, sim time t (s)
+truth/tick     ``<QdI`` + f64 x (2 + 3N)  k, t, radio tx count of step k-1, leader x y, x y psi per vessel
+onboard/<i>    ``<Qd4d``                  k, t, u, v, r, psi of vessel i
+cmd/<i>        ``<QddI``                  k, u_r, r_r, radio tx count of vessel i at step k
+done/leader    ``<QI``                    k, radio tx count of the leader at step k
+sense/<i>      reply f64 x 2 (n_i + l_i)  body-frame neighbour offsets then the leader's (m)
+radio/tx/<i>   codec bytes                index pair only; attachment ``<Q`` = step of sending
+radio/rx/<j>/<i> codec bytes              delivered payload; attachment ``<QQ`` = delivery step, order
+radio/sync/<j> ``<QI``                    k, number of messages delivered to j at step k
+stats/trigger/<i> ``<Qdii``               k, t, index x, index y (raw strategy: 0, 0)
+stats/final/<name> JSON                   a process's final figures
+============== ========================== ==========================================
+
+``k = STOP_STEP`` on clock/onboard/truth tells every process that the run is over.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import queue
+import resource
+import signal
+import struct
+import sys
+import threading
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import zenoh
+
+from . import scenario as S
+from .transport import Keys, client_config, payload_bytes, publisher
+
+STOP_STEP = (1 << 64) - 1
+
+CLOCK = struct.Struct("<Qd")
+TICK_HEAD = struct.Struct("<QdI")
+ONBOARD = struct.Struct("<Qd4d")
+CMD = struct.Struct("<QddI")
+DONE = struct.Struct("<QI")
+SYNC = struct.Struct("<QI")
+STEP = struct.Struct("<Q")
+RX_ATT = struct.Struct("<QQ")  # delivery step, position in the step's delivery order
+TRIGGER = struct.Struct("<Qdii")
+
+
+def add_process_args(ap: argparse.ArgumentParser) -> None:
+    ap.add_argument("--run-dir", type=Path, required=True)
+    ap.add_argument("--router", required=True)
+    ap.add_argument("--run-id", required=True)
+    ap.add_argument("--clock", choices=["lockstep", "paced"], default="lockstep")
+    ap.add_argument("--speed", type=float, default=1.0)
+    ap.add_argument("--allow-remote", action="store_true")
+
+
+@dataclass
+class Counters:
+    """Messages a process received that it could not use (counted, then dropped)."""
+
+    malformed: int = 0
+
+
+class FleetProcess:
+    """A fleet participant: session, keys, inbox queue and stop flag.
+
+    Zenoh callbacks only push ``(kind, key, payload, attachment)`` tuples into
+    :attr:`inbox`; all logic runs on the main thread, in arrival order.
+    """
+
+    def __init__(self, name: str, args: argparse.Namespace) -> None:
+        self.name = name
+        self.args = args
+        self.run_dir: Path = args.run_dir
+        self.scenario = S.load(self.run_dir / "scenario.toml")
+        self.params = S.resolve(self.scenario)
+        self.keys = Keys(args.run_id)
+        self.lockstep = args.clock == "lockstep"
+        self.speed = args.speed
+        self.stop = threading.Event()
+        self.inbox: queue.SimpleQueue = queue.SimpleQueue()
+        self.counters = Counters()
+        self.declared_keys: list[str] = []  # every key this process subscribed to or queried
+        self._subs: list[Any] = []
+        self._token = None
+        self.session = zenoh.open(client_config(args.router, allow_remote=args.allow_remote))
+        for sig in (signal.SIGTERM, signal.SIGINT):
+            signal.signal(sig, self._on_signal)
+
+    def _on_signal(self, signum: int, _frame: Any) -> None:
+        self.stop.set()
+        self.inbox.put(("signal", "", b"", None))
+
+    def subscribe(self, key: str, kind: str) -> None:
+        """Subscribe ``key``; samples land in the inbox tagged ``kind``."""
+        put = self.inbox.put
+
+        def on_sample(sample: zenoh.Sample, kind: str = kind) -> None:
+            att = sample.attachment
+            put((kind, str(sample.key_expr), sample.payload.to_bytes(), att.to_bytes() if att is not None else None))
+
+        self._subs.append(self.session.declare_subscriber(key, on_sample))
+        self.declared_keys.append(key)
+
+    def publisher(self, key: str) -> zenoh.Publisher:
+        pub = publisher(self.session, key)
+        self._subs.append(pub)
+        return pub
+
+    def announce(self) -> None:
+        """Declare the liveliness token (after every subscription is in place)."""
+        self._token = self.session.liveliness().declare_token(self.keys.alive(self.name))
+
+    def publish_final(self, stats: dict[str, Any]) -> None:
+        """Publish this process's final figures (plus its CPU time and peak resident memory)."""
+        ru = resource.getrusage(resource.RUSAGE_SELF)
+        stats = {**stats, "cpu_s": ru.ru_utime + ru.ru_stime, "max_rss_mb": ru.ru_maxrss / 1024.0}
+        self.session.put(self.keys.stats(f"final/{self.name}"), json.dumps(stats).encode(),
+                         congestion_control=zenoh.CongestionControl.BLOCK)
+
+    def close(self) -> None:
+        for s in self._subs:
+            try:
+                s.undeclare()
+            except Exception:  # noqa: BLE001 - closing anyway
+                pass
+        if self._token is not None:
+            try:
+                self._token.undeclare()
+            except Exception:  # noqa: BLE001
+                pass
+        self.session.close()
+
+
+def step_of(attachment: bytes | None) -> int | None:
+    """Step number carried in an attachment, or None if absent/malformed."""
+    if attachment is None or len(attachment) != STEP.size:
+        return None
+    return STEP.unpack(attachment)[0]
+
+
+def sender_of(key: str) -> int | None:
+    """Sender id from the last chunk of a ``radio/rx/<j>/<i>`` or ``radio/tx/<i>`` key."""
+    tail = key.rsplit("/", 1)[-1]
+    return int(tail) if tail.isdigit() else None
+
+
+def run_main(main, argv: list[str] | None = None) -> None:
+    """Run a process main; a crash prints its traceback and exits 1."""
+    try:
+        code = main(argv)
+    except KeyboardInterrupt:
+        code = 130
+    sys.exit(code)
+
+
+__all__ = ["FleetProcess", "add_process_args", "payload_bytes", "run_main", "sender_of", "step_of"]
