@@ -172,6 +172,7 @@ class LinkProcess:
             del self.positions[old]
         for text in self.model.advance(t):
             self.events.append({"t_s": t, "text": text})
+            self.fp.session.put(self.fp.keys.events, json.dumps({"t_s": t, "text": text, "level": "WARN"}).encode())
         counts = dict.fromkeys(range(1, self.n + 1), 0)
         for order, d in enumerate(self.model.deliver_due(t)):
             self.pub_rx[(d.dst, d.src)].put(d.payload, attachment=RX_ATT.pack(k, order))

@@ -47,17 +47,19 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="plant.process")
     add_process_args(ap)
     ap.add_argument("--start-timeout", type=float, default=D.get("fleet.start_timeout_s"))
+    ap.add_argument("--also-wait", action="append", default=[], help="extra process to wait for before the clock (e.g. viz)")
     args = ap.parse_args(argv)
     fp = FleetProcess("plant", args)
     try:
-        return PlantProcess(fp, args.start_timeout).run()
+        return PlantProcess(fp, args.start_timeout, set(args.also_wait)).run()
     finally:
         fp.close()
 
 
 class PlantProcess:
-    def __init__(self, fp: FleetProcess, start_timeout_s: float) -> None:
+    def __init__(self, fp: FleetProcess, start_timeout_s: float, also_wait: set[str] | None = None) -> None:
         self.fp = fp
+        self.wait_names = participants(fp.params.n) | (also_wait or set())
         sc, params = fp.scenario, fp.params
         self.n = params.n
         self.dt = sc.dt_s
@@ -115,16 +117,16 @@ class PlantProcess:
         deadline = time.monotonic() + self.start_timeout_s
         with LivenessWatcher(fp.session, fp.keys.alive_prefix) as watcher:
             fp.announce()
-            missing = participants(self.n)
+            missing = self.wait_names
             while missing and not fp.stop.is_set() and time.monotonic() < deadline:
-                missing = watcher.wait_for(participants(self.n), 0.1)
+                missing = watcher.wait_for(self.wait_names, 0.1)
         if missing:
             why = "stopped" if fp.stop.is_set() else f"not alive after {self.start_timeout_s:g} s"
             print(f"plant: participants {why}: {sorted(missing)}", flush=True)
             self.status = "stopped" if fp.stop.is_set() else "start-timeout"
             self._finish(0.0)
             return 1
-        print(f"plant: all {len(participants(self.n))} participants alive; clock started ({'lockstep' if fp.lockstep else 'paced'})",
+        print(f"plant: all {len(self.wait_names)} participants alive; clock started ({'lockstep' if fp.lockstep else 'paced'})",
               flush=True)
         wall0 = time.perf_counter()
         try:

@@ -153,7 +153,8 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     out = args.out or _default_out("inproc", sc.name)
     rec = _open_viewer(args, sc, out)
     try:
-        result = simulate(sc, out, on_step=rec.on_step if rec else None, on_trigger=rec.on_trigger if rec else None)
+        result = simulate(sc, out, on_step=rec.on_step if rec else None, on_trigger=rec.on_trigger if rec else None,
+                          on_event=rec.on_event if rec else None)
     finally:
         if rec is not None:
             rec.close()

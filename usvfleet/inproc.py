@@ -24,7 +24,7 @@ from .links import make_link_model, write_fate_log
 from .record import RunRecorder
 from .scenario import Scenario, resolve
 
-StepHook = Callable[[int, float, Any], None]
+StepHook = Callable[[int, float, Any, Any], None]
 
 
 @dataclass
@@ -41,11 +41,13 @@ def n_steps_of(sc: Scenario) -> int:
 
 
 def simulate(sc: Scenario, out_dir: Path | None = None, *, on_step: StepHook | None = None,
-             on_trigger: Callable[[float, int, tuple[int, int] | None], None] | None = None) -> "RunResult":
-    """Run ``sc`` in-process; write ``summary.json`` and ``timeseries.npz`` to ``out_dir`` if given.
+             on_trigger: Callable[[int, float, int, tuple[int, int] | None], None] | None = None,
+             on_event: Callable[[float, str], None] | None = None) -> "RunResult":
+    """Run ``sc`` in-process; write ``summary.json``, ``timeseries.npz`` and ``radio.csv`` to ``out_dir`` if given.
 
-    ``on_step(k, t, plant)`` and ``on_trigger(t, vessel_id, index)`` are optional
-    observers (the viewer uses them); they must not change the run.
+    ``on_step(k, t, plant, links)``, ``on_trigger(k, t, vessel_id, index)`` and
+    ``on_event(t, text)`` are optional observers (the viewer uses them); they
+    must not change the run.
     """
     wall0 = time.perf_counter()
     fp = resolve(sc)
@@ -67,7 +69,10 @@ def simulate(sc: Scenario, out_dir: Path | None = None, *, on_step: StepHook | N
         if k == n_steps:  # final state only
             rec.record(k, t, truth, plant.psi, lead_xy, cmds)
             break
-        events.extend((t, e) for e in links.advance(t))
+        for e in links.advance(t):
+            events.append((t, e))
+            if on_event is not None:
+                on_event(t, e)
         inbox: dict[int, list[tuple[int, bytes]]] = {i: [] for i in range(1, fp.n + 1)}
         for d in links.deliver_due(t):
             inbox[d.dst].append((d.src, d.payload))
@@ -87,7 +92,7 @@ def simulate(sc: Scenario, out_dir: Path | None = None, *, on_step: StepHook | N
             if res.triggered:
                 rec.trigger(i, t)
                 if on_trigger is not None:
-                    on_trigger(t, i, res.index)
+                    on_trigger(k, t, i, res.index)
             if res.payload is not None:
                 if positions is None:
                     positions = _positions_map(truth, lead_xy)
@@ -95,7 +100,7 @@ def simulate(sc: Scenario, out_dir: Path | None = None, *, on_step: StepHook | N
                     links.send(t, i, j, res.payload, a.codec.info_bits, positions)
         rec.record(k, t, truth, plant.psi, lead_xy, cmds)
         if on_step is not None:
-            on_step(k, t, plant)
+            on_step(k, t, plant, links)
         plant.advance(cmds[:, 0], cmds[:, 1], dt)
     wall = time.perf_counter() - wall0
     summary = rec.summary(

@@ -163,7 +163,7 @@ def launch(sc: S.Scenario, out: Path, *, clock: str = "lockstep", speed: float =
             group.spawn("leader", [py, "-m", "agents.process", "--leader", *common])
             for i in range(1, fp.n + 1):
                 group.spawn(f"vessel-{i}", [py, "-m", "agents.process", "--vessel", str(i), *common])
-            group.spawn("plant", [py, "-m", "plant.process", *common])
+            group.spawn("plant", [py, "-m", "plant.process", *common, *(["--also-wait", viz] if viz else [])])
             status, error = _watch(group, collector, sc, progress, wall0)
             # the other processes finish by themselves after the plant's stop marker
             expected = {"link", "leader"} | {f"vessel-{i}" for i in range(1, fp.n + 1)}
@@ -172,7 +172,7 @@ def launch(sc: S.Scenario, out: Path, *, clock: str = "lockstep", speed: float =
                 group.shutdown()
                 _wait_finals(collector, expected, 1.0)
             else:
-                _wait_exit(group, [n for n in group.children if n not in ("router", viz)], 10.0)
+                _wait_exit(group, [n for n in group.children if n != "router"], 15.0)
                 group.shutdown()
                 failure = group.first_failure()
                 if failure is not None:
@@ -201,7 +201,11 @@ def _start_viz(group: ProcessGroup, py: str, common: list[str], viewer_args, out
         from viz.process import viz_argv
     except ImportError:
         return None
-    argv = viz_argv(viewer_args, out)
+    try:
+        argv = viz_argv(viewer_args, out)
+    except Exception as err:  # noqa: BLE001 - a viewer problem must not stop the fleet
+        print(f"usvfleet: viewer disabled: {err}", file=sys.stderr)
+        return None
     if argv is None:
         return None
     group.spawn("viz", [py, "-m", "viz.process", *common, *argv])
