@@ -249,3 +249,29 @@ def test_paced_mode_reports_realtime_factor(tmp_path):
     assert summary["realtime_factor"] < 2.5
     assert summary["late_steps"] is not None and 0 <= summary["late_steps"] <= 400
     assert sum(summary[str(i)]["triggers"] for i in range(1, 6)) > 10
+
+
+def test_two_launchers_share_one_router_like_two_hosts(tmp_path, fleet_router):
+    """The multi-host recipe on loopback: plant/link/leader in one launcher, the vessels in another."""
+    common = ["--duration", "3", "--router", fleet_router, "--run-id", "twohosts", "--no-figures", "--quiet"]
+    base = [sys.executable, "-m", "usvfleet.cli", "run", "--scenario", "paper"]
+    vessels = subprocess.Popen([*base, *common, "--only", "vessels", "--out", str(tmp_path / "b")],
+                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, start_new_session=True)
+    plant = subprocess.Popen([*base, *common, "--only", "plant,link,leader", "--out", str(tmp_path / "a")],
+                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, start_new_session=True)
+    code_a, _, err_a = finish(plant)
+    code_b, _, err_b = finish(vessels)
+    assert code_a == 0, err_a[-2000:]
+    assert code_b == 0, err_b[-2000:]
+    assert_no_leftovers(plant.pid)
+    assert_no_leftovers(vessels.pid)
+    summary = json.loads((tmp_path / "a" / "summary.json").read_text())
+    ref = simulate(S.load("paper").with_overrides(duration_s=3.0)).summary
+    for i in range(1, 6):
+        assert summary[str(i)]["trigger_times_s"] == ref[str(i)]["trigger_times_s"]
+
+
+def test_only_without_router_is_refused(tmp_path):
+    r = subprocess.run([sys.executable, "-m", "usvfleet.cli", "run", "--only", "vessels", "--out", str(tmp_path / "x")],
+                       capture_output=True, text=True, timeout=60)
+    assert r.returncode == 2 and "--router" in r.stderr

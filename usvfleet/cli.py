@@ -65,6 +65,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("file")
     ssub.add_parser("schema", help="print the JSON Schema of scenario files")
     ssub.add_parser("list", help="list built-in scenarios")
+    p = ssub.add_parser("generate", help="print a generated formation of N vessels as TOML")
+    p.add_argument("--kind", choices=["line", "grid"], default="line")
+    p.add_argument("--n", type=int, required=True, help="number of vessels")
+    p.add_argument("--seed", type=int, default=0)
 
     p = sub.add_parser("simulate", help="whole fleet in one process, ideal or emulated links")
     _add_run_args(p)
@@ -77,6 +81,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--router", help="join an existing Zenoh router (tcp/HOST:PORT) instead of starting one")
     p.add_argument("--allow-remote", action="store_true", help="allow a --router that is not on loopback (multi-host)")
     p.add_argument("--quiet", action="store_true", help="no live progress line")
+    p.add_argument("--only", help="comma-separated roles to start here: plant,link,leader,vessels,viz or vessel-I "
+                                  "(several hosts; default: all)")
+    p.add_argument("--run-id", help="run identifier shared by the launchers of one run on several hosts")
     _add_viewer_args(p)
 
     p = sub.add_parser("view", help="open a finished run's recording in the viewer")
@@ -143,6 +150,13 @@ def _cmd_scenario(args: argparse.Namespace) -> int:
         print(json.dumps(S.json_schema(), indent=2))
     elif args.action == "list":
         print("\n".join(S.builtin_names()))
+    elif args.action == "generate":
+        from .formations import generate
+
+        if args.n < 1:
+            print("usvfleet: --n: must be >= 1", file=sys.stderr)
+            return EXIT_INVALID
+        sys.stdout.write(generate(args.kind, args.n, seed=args.seed).to_toml())
     return 0
 
 

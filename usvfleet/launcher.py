@@ -106,9 +106,19 @@ def cmd_run(args: argparse.Namespace) -> int:
     if args.speed is not None and not args.speed > 0:
         print("usvfleet: --speed: must be > 0", file=sys.stderr)
         return EXIT_INVALID
+    try:
+        roles = parse_roles(getattr(args, "only", None), S.resolve(sc).n)
+        if getattr(args, "run_id", None):
+            Keys(args.run_id)
+    except ValueError as err:
+        print(f"usvfleet: {err}", file=sys.stderr)
+        return EXIT_INVALID
+    if roles != set(parse_roles(None, S.resolve(sc).n)) and args.router is None:
+        print("usvfleet: --only needs --router (the processes of one run must share a router)", file=sys.stderr)
+        return EXIT_INVALID
     out = Path(args.out or _default_out("fleet", sc.name))
     result = launch(sc, out, clock=args.clock, speed=args.speed, router=args.router, allow_remote=args.allow_remote,
-                    progress=not args.quiet, viewer_args=args)
+                    progress=not args.quiet, viewer_args=args, roles=roles, run_id=getattr(args, "run_id", None))
     summary = result["summary"]
     if summary is not None and summary.get("status") == "completed" and not args.no_figures:
         write_run_figures(out, sc)
@@ -120,16 +130,38 @@ def cmd_run(args: argparse.Namespace) -> int:
     return result["code"]
 
 
+def parse_roles(only: str | None, n: int) -> set[str]:
+    """Process names to start from ``--only`` (``vessels`` expands to every vessel)."""
+    every = {"plant", "link", "leader", "viz"} | {f"vessel-{i}" for i in range(1, n + 1)}
+    if not only:
+        return every
+    out: set[str] = set()
+    for role in (r.strip() for r in only.split(",") if r.strip()):
+        if role == "vessels":
+            out |= {f"vessel-{i}" for i in range(1, n + 1)}
+        elif role in every:
+            out.add(role)
+        else:
+            raise ValueError(f"--only: unknown role {role!r} (plant, link, leader, viz, vessels, vessel-1..vessel-{n})")
+    return out
+
+
 def launch(sc: S.Scenario, out: Path, *, clock: str = "lockstep", speed: float = 1.0, router: str | None = None,
            allow_remote: bool = False, progress: bool = False, viewer_args: argparse.Namespace | None = None,
-           grace_s: float | None = None) -> dict[str, Any]:
-    """Run the fleet for ``sc`` into ``out``; return ``{"code", "summary", "error"}``."""
+           grace_s: float | None = None, roles: set[str] | None = None, run_id: str | None = None) -> dict[str, Any]:
+    """Run the fleet for ``sc`` into ``out``; return ``{"code", "summary", "error"}``.
+
+    ``roles`` limits the processes started here (several hosts share one run
+    through ``router`` and ``run_id``); the launcher that runs the plant writes
+    the summary.
+    """
     out.mkdir(parents=True, exist_ok=True)
     (out / "scenario.toml").write_text(sc.to_toml())
     for stale in ("timeseries.npz", "summary.json", "plant.json", "radio.csv", "run.json"):
         (out / stale).unlink(missing_ok=True)
     fp = S.resolve(sc)
-    run_id = _run_id(sc.name)
+    roles = roles if roles is not None else parse_roles(None, fp.n)
+    run_id = run_id or _run_id(sc.name)
     keys = Keys(run_id)
     group = ProcessGroup(out / "logs", grace_s if grace_s is not None else D.get("fleet.grace_s"))
     group.install_signal_handlers()
@@ -158,11 +190,20 @@ def launch(sc: S.Scenario, out: Path, *, clock: str = "lockstep", speed: float =
             common.append("--allow-remote")
         with open_session(client_config(endpoint, allow_remote=allow_remote)) as session:
             collector = Collector(session, keys)
-            viz = _start_viz(group, py, common, viewer_args, out, sc)
-            group.spawn("link", [py, "-m", "netem.process", *common])
-            group.spawn("leader", [py, "-m", "agents.process", "--leader", *common])
+            viz = _start_viz(group, py, common, viewer_args, out, sc) if "viz" in roles else None
+            if "link" in roles:
+                group.spawn("link", [py, "-m", "netem.process", *common])
+            if "leader" in roles:
+                group.spawn("leader", [py, "-m", "agents.process", "--leader", *common])
             for i in range(1, fp.n + 1):
-                group.spawn(f"vessel-{i}", [py, "-m", "agents.process", "--vessel", str(i), *common])
+                if f"vessel-{i}" in roles:
+                    group.spawn(f"vessel-{i}", [py, "-m", "agents.process", "--vessel", str(i), *common])
+            if "plant" not in roles:  # another host runs the plant: wait for our processes to finish
+                status, error = _watch_helpers(group)
+                group.shutdown()
+                collector.close()
+                return {"code": {"completed": 0, "interrupted": EXIT_INTERRUPTED}.get(status, EXIT_FAILED),
+                        "summary": None, "error": error}
             group.spawn("plant", [py, "-m", "plant.process", *common, *(["--also-wait", viz] if viz else [])])
             status, error = _watch(group, collector, sc, progress, wall0)
             # the other processes finish by themselves after the plant's stop marker
@@ -233,6 +274,19 @@ def _watch(group: ProcessGroup, collector: Collector, sc: S.Scenario, progress: 
         if progress and now - last_print >= (0.5 if tty else 5.0):
             last_print = now
             _print_progress(collector, n_steps, sc.dt_s, wall0, tty)
+
+
+def _watch_helpers(group: ProcessGroup) -> tuple[str, str]:
+    """Wait until every non-router child has exited (they stop at the plant's stop marker)."""
+    while True:
+        group.wait(0.2)
+        if group.stop_requested:
+            return "interrupted", "interrupted by signal"
+        failure = group.first_failure()
+        if failure is not None:
+            return "failed", failure.describe()
+        if all(rc is not None for n, rc in group.returncodes().items() if n != "router"):
+            return "completed", ""
 
 
 def _print_progress(collector: Collector, n_steps: int, dt: float, wall0: float, tty: bool, final: bool = False) -> None:

@@ -1,0 +1,105 @@
+"""In-process runtime on the paper scenario: Section IV as fixed in algorithm.md, and the ablations."""
+
+import json
+
+import numpy as np
+import pytest
+
+from usvfleet import scenario as S
+from usvfleet.inproc import simulate
+from usvfleet.record import RunRecorder
+
+IDS = range(1, 6)
+
+
+def run(duration=40.0, dt=0.01, out=None, **switches):
+    sc = S.load("paper").with_overrides(duration_s=duration, dt_s=dt)
+    if switches:
+        sc = sc.with_overrides(switches=sc.switches.model_copy(update=switches))
+    return simulate(sc, out)
+
+
+@pytest.fixture(scope="module")
+def paper(tmp_path_factory):
+    out = tmp_path_factory.mktemp("paper")
+    return run(out=out), out
+
+
+def test_paper_regression(paper):
+    res, _ = paper
+    s = res.summary
+    for i in IDS:
+        v = s[str(i)]
+        assert v["max_error_after_20s_m"] < 0.5, (i, v["max_error_after_20s_m"])
+        tt = np.array(v["trigger_times_s"])
+        assert np.diff(tt).min() >= v["tau_min_s"] - 1e-12  # no inter-event time below tau_min (no Zeno)
+        assert v["min_inter_event_s"] >= v["tau_min_s"]
+        early = (tt < 5.0).sum() / 5.0
+        late = (tt >= 10.0).sum() / 30.0
+        assert early > late, (i, early, late)  # dense while converging, sparse afterwards
+        assert v["bits_sent"] == 10 * v["messages_sent"] == 10 * v["triggers"]
+    lo, hi = s["neighbor_distance_band_after_20s_m"]
+    assert 6.8 <= lo and hi <= 7.35
+    assert set(s["neighbor_distance_final_m"]) == {"1-2", "1-3", "2-4", "3-5"}
+
+
+def test_summary_schema_and_files(paper):
+    res, out = paper
+    s = json.loads((out / "summary.json").read_text())
+    for key in ("scenario", "runtime", "duration_s", "dt_s", "seed", "wall_s", "neighbor_distance_final_m",
+                "neighbor_distance_band_after_20s_m", "network"):
+        assert key in s
+    assert s["runtime"] == "inproc" and s["duration_s"] == pytest.approx(40.0)
+    for i in IDS:
+        for key in ("triggers", "trigger_times_s", "min_inter_event_s", "final_error_m", "max_error_after_20s_m",
+                    "messages_sent", "bits_sent"):
+            assert key in s[str(i)]
+    z = np.load(out / "timeseries.npz")
+    assert z["positions"].shape == (4001, 5, 2)
+    assert np.allclose(z["errors"], z["positions"] - z["offsets"][None] - z["leader"][:, None, :])
+    assert len(z["trigger_times_1"]) == s["1"]["triggers"]
+    rec = RunRecorder.load(out / "timeseries.npz")
+    assert rec.summary()["1"]["final_error_m"] == pytest.approx(s["1"]["final_error_m"])
+    lines = (out / "radio.csv").read_text().splitlines()
+    assert len(lines) - 1 == s["network"]["total"]["sent"]
+
+
+def test_deterministic(paper):
+    again = run(duration=40.0)
+    for i in IDS:
+        assert again.summary[str(i)]["trigger_times_s"] == paper[0].summary[str(i)]["trigger_times_s"]
+    assert np.array_equal(again.recorder.positions, paper[0].recorder.positions)
+
+
+def test_one_millisecond_step_same_picture():
+    s = run(duration=40.0, dt=0.001).summary
+    for i in IDS:
+        assert s[str(i)]["max_error_after_20s_m"] < 0.5
+    lo, hi = s["neighbor_distance_band_after_20s_m"]
+    assert 6.8 <= lo and hi <= 7.35
+
+
+def worst_error(s):
+    return max(s[str(i)]["max_error_after_20s_m"] for i in IDS)
+
+
+def total_triggers(s):
+    return sum(s[str(i)]["triggers"] for i in IDS)
+
+
+def test_ablation_literal_hold_is_worse(paper):
+    fixed = paper[0].summary
+    hold = run(hold="hold").summary
+    assert worst_error(hold) > 1.5 * worst_error(fixed)  # blind to the neighbours between samples
+    assert total_triggers(hold) > 3 * total_triggers(fixed)
+
+
+def test_ablation_literal_rotation_diverges(paper):
+    lit = run(rotation="paper").summary
+    assert worst_error(lit) > 10.0  # r on both sides of (23): the formation is lost
+    assert worst_error(lit) > 20 * worst_error(paper[0].summary)
+
+
+def test_ablation_quantize_after_triggers_more(paper):
+    after = run(quantize="after").summary
+    assert total_triggers(after) > 2 * total_triggers(paper[0].summary)
