@@ -72,9 +72,10 @@ class LinkProcess:
         self.pub_stats = fp.publisher(fp.keys.stats("link"))
         self.transport = {"tx_malformed": 0, "tx_unknown_sender": 0, "tx_late": 0, "tx_received": 0}
         self.events: list[dict] = []
-        self.steps = 0
+        self.controls: list[dict] = []  # run-time control requests, applied at the next step
         fp.subscribe(fp.keys.radio_tx_all, "tx")
         fp.subscribe(fp.keys.truth("tick"), "tick")
+        self._queryable = fp.session.declare_queryable(fp.keys.control_net, self._on_control, complete=True)
         # step completions tell how many transmissions each participant made at a step
         fp.subscribe(fp.keys.cmd_all, "cmd")
         fp.subscribe(fp.keys.done("leader"), "done")
@@ -132,6 +133,9 @@ class LinkProcess:
                 if not fp.lockstep:
                     self._serve(k, sends_before=k)
                     continue
+            elif kind == "control":
+                self.controls.append(payload)
+                continue
             else:
                 continue
             if fp.lockstep:
@@ -143,6 +147,30 @@ class LinkProcess:
                           "events": self.events, "declared_keys": fp.declared_keys})
         time.sleep(0.05)
         return 0
+
+    def _on_control(self, query) -> None:
+        """Run-time control (``usvfleet net ...``): validate now, apply at the next step."""
+        from netem.config import ScheduleEvent
+
+        try:
+            raw = json.loads(query.payload.to_bytes() if query.payload is not None else b"{}")
+            ScheduleEvent.model_validate({"at_s": 0.0, **raw})
+        except Exception as err:  # noqa: BLE001 - any invalid request is answered, never raised
+            query.reply(self.fp.keys.control_net, json.dumps({"ok": False, "error": str(err)}).encode())
+            return
+        self.fp.inbox.put(("control", "", raw, None))
+        query.reply(self.fp.keys.control_net, json.dumps({"ok": True, "effective_step": self.next_k}).encode())
+
+    def _apply_controls(self, t: float) -> None:
+        while self.controls:
+            raw = self.controls.pop(0)
+            try:
+                text = self.model.apply_event(raw)
+                level = "WARN"
+            except (ValueError, KeyError) as err:
+                text, level = f"control request {raw} rejected: {err}", "ERROR"
+            self.events.append({"t_s": t, "text": f"control: {text}"})
+            self.fp.session.put(self.fp.keys.events, json.dumps({"t_s": t, "text": f"control: {text}", "level": level}).encode())
 
     def _serve_ready(self) -> None:
         """Lockstep: serve every step whose previous step is completely reported."""
@@ -170,6 +198,7 @@ class LinkProcess:
                     self.model.send(t_send, src, dst, data, self.info_bits, pos)
         for old in [s for s in self.positions if s < k]:
             del self.positions[old]
+        self._apply_controls(t)
         for text in self.model.advance(t):
             self.events.append({"t_s": t, "text": text})
             self.fp.session.put(self.fp.keys.events, json.dumps({"t_s": t, "text": text, "level": "WARN"}).encode())

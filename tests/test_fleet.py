@@ -275,3 +275,75 @@ def test_only_without_router_is_refused(tmp_path):
     r = subprocess.run([sys.executable, "-m", "usvfleet.cli", "run", "--only", "vessels", "--out", str(tmp_path / "x")],
                        capture_output=True, text=True, timeout=60)
     assert r.returncode == 2 and "--router" in r.stderr
+
+
+IMPAIRED = """
+[network]
+profile = "lossy"
+
+[network.default]
+delay_s = 0.03
+jitter_s = 0.01
+overhead_bits = 48
+rate_bps = 2000.0
+queue_limit = 4
+queue_policy = "latest"
+
+[[network.schedule]]
+at_s = 2.0
+action = "partition"
+groups = [[0, 1, 2, 4], [3, 5]]
+
+[[network.schedule]]
+at_s = 4.0
+action = "heal"
+"""
+
+
+def test_fleet_equals_inprocess_under_impairments(tmp_path):
+    base = S.load("paper").to_toml()
+    assert "[network]" in base
+    text = base[: base.index("[network]")] + IMPAIRED
+    f = tmp_path / "impaired.toml"
+    f.write_text(text)
+    sc = S.load(f).with_overrides(duration_s=6.0)
+    ref = simulate(sc, tmp_path / "inproc")
+    out = tmp_path / "fleet"
+    proc = start_run(out, "--scenario", str(f), duration=6.0)
+    code, _, err = finish(proc)
+    assert code == 0, err[-3000:]
+    assert_no_leftovers(proc.pid)
+    fleet = json.loads((out / "summary.json").read_text())
+    tot = fleet["network"]["total"]
+    assert tot["dropped"]["partition"] > 0 and sum(tot["dropped"].values()) > tot["dropped"]["partition"]
+    assert (out / "radio.csv").read_text() == (tmp_path / "inproc" / "radio.csv").read_text()  # message by message
+    for i in range(1, 6):
+        assert fleet[str(i)]["trigger_times_s"] == ref.summary[str(i)]["trigger_times_s"]
+    za, zb = np.load(out / "timeseries.npz"), np.load(tmp_path / "inproc" / "timeseries.npz")
+    assert np.abs(za["positions"] - zb["positions"]).max() <= 1e-9
+    assert any("partition" in e["text"] for e in fleet["events"])
+
+
+def test_net_set_changes_links_of_a_running_fleet(tmp_path):
+    out = tmp_path / "ctl"
+    proc = start_run(out, duration=600.0)
+    try:
+        wait_for(lambda: clock_started(out), 90, "clock start")
+        net = [sys.executable, "-m", "usvfleet.cli", "net"]
+        bad = subprocess.run([*net, "set", "--run", str(out), "--link", "1-2", "loss=7"], capture_output=True,
+                             text=True, timeout=60)
+        assert bad.returncode == 2 and "loss" in bad.stderr
+        ok = subprocess.run([*net, "down", "--run", str(out), "--link", "all"], capture_output=True, text=True, timeout=60)
+        assert ok.returncode == 0, ok.stderr
+        assert "effective at step" in ok.stdout
+        time.sleep(3.0)
+        os.kill(proc.pid, signal.SIGINT)
+        code, _, err = finish(proc, 120)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+    assert code == 130
+    assert_no_leftovers(proc.pid)
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["network"]["total"]["dropped"]["down"] > 0
+    assert any(e["text"].startswith("control: link down") for e in summary["events"])

@@ -97,12 +97,21 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", type=Path)
     p.add_argument("--resume", action="store_true", help="skip runs already finished in --out")
 
-    p = sub.add_parser("net", help="change link parameters of a running fleet")
+    p = sub.add_parser("net", help="change the links of a running fleet (effective at the next step)")
     nsub = p.add_subparsers(dest="action", required=True)
-    q = nsub.add_parser("set", help="set parameters, e.g. usvfleet net set --run RUN_DIR --link 1-2 loss=0.3")
-    q.add_argument("--run", type=Path, required=True, help="output folder of the running fleet")
-    q.add_argument("--link", default="all", help="SRC-DST or 'all'")
-    q.add_argument("params", nargs="+", help="KEY=VALUE (JSON values)")
+    for action, text in (("set", "set link parameters, e.g. --link 1-2 loss=0.3 delay_s=0.1"),
+                         ("down", "cut links"), ("up", "restore links")):
+        q = nsub.add_parser(action, help=text)
+        q.add_argument("--run", type=Path, required=True, help="output folder of the running fleet")
+        q.add_argument("--link", default="all", help="SRC-DST (0 is the leader) or 'all'")
+        q.add_argument("--symmetric", action="store_true", help="also the reverse direction")
+        if action == "set":
+            q.add_argument("params", nargs="+", help="KEY=VALUE (values as JSON; fields of netem.LinkParams)")
+    q = nsub.add_parser("partition", help="partition the fleet into groups, e.g. 0,1,2 3,4,5")
+    q.add_argument("--run", type=Path, required=True)
+    q.add_argument("groups", nargs="+")
+    q = nsub.add_parser("heal", help="remove a partition")
+    q.add_argument("--run", type=Path, required=True)
     return ap
 
 

@@ -31,7 +31,7 @@ import signal
 import subprocess
 import threading
 import time
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from types import FrameType, TracebackType
@@ -507,8 +507,12 @@ class ProcessGroup:
                 child.group_gone = True
         return alive
 
-    def shutdown(self) -> dict[str, int | None]:
+    def shutdown(self, keep_last: Iterable[str] = ("router",)) -> dict[str, int | None]:
         """Stop every child: SIGTERM to its group, grace, SIGKILL, reap.
+
+        Children named in ``keep_last`` are stopped in a second phase, once
+        the others are gone (the router stays up while the others publish
+        their final figures on the way out).
 
         Idempotent and safe to call from a ``finally`` block, another thread
         or a signal handler that interrupted a shutdown in progress (the
@@ -531,7 +535,9 @@ class ProcessGroup:
                 self._collect()
                 self._shutting_down = True
                 self._stop_event.set()
-                self._terminate_all()
+                last = set(keep_last)
+                self._terminate_all([c for c in self._children.values() if c.name not in last])
+                self._terminate_all([c for c in self._children.values() if c.name in last])
             finally:
                 self._shut_down = True
                 self._shutting_down = False
@@ -539,8 +545,7 @@ class ProcessGroup:
                 self._restore_signal_handlers()
         return {name: c.popen.returncode for name, c in self._children.items()}
 
-    def _terminate_all(self) -> None:
-        children = list(self._children.values())
+    def _terminate_all(self, children: list[Child]) -> None:
         pending = self._update_groups(children)
         for child in pending:
             child.terminated = True
