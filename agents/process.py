@@ -104,6 +104,7 @@ def run_vessel(fp: FleetProcess, vid: int) -> int:
     rx: dict[int, list[tuple[int, bytes]]] = {}
     next_k = 0
     last_t = None
+    rx_received = 0
     fp.announce()
     while not fp.stop.is_set():
         kind, key, payload, att = fp.inbox.get()
@@ -129,6 +130,7 @@ def run_vessel(fp: FleetProcess, vid: int) -> int:
                 fp.counters.malformed += 1
                 continue
             k, pos = RX_ATT.unpack(att)
+            rx_received += 1
             rx.setdefault(k if fp.lockstep else -1, []).append((pos, sender, payload))
         else:
             continue
@@ -161,7 +163,7 @@ def run_vessel(fp: FleetProcess, vid: int) -> int:
             next_k = k + 1
     fp.publish_final({
         "name": fp.name, "vessel": vid, "messages_sent": agent.messages_sent, "bits_sent": agent.bits_sent,
-        "malformed_rx": agent.malformed + fp.counters.malformed, "unknown_sender_rx": agent.unknown_sender,
+        "malformed_rx": agent.malformed + fp.counters.malformed, "unknown_sender_rx": agent.unknown_sender, "rx_received": rx_received,
         "trigger_times_s": agent.trigger_times_s, "sense_queries": sense_count, "last_step_t_s": last_t,
         "declared_keys": fp.declared_keys,
     })

@@ -70,7 +70,8 @@ class LinkProcess:
         self.pub_rx = {(d, s): fp.publisher(fp.keys.radio_rx(d, s)) for s, d in self.links}
         self.pub_sync = {j: fp.publisher(fp.keys.radio_sync(j)) for j in range(1, self.n + 1)}
         self.pub_stats = fp.publisher(fp.keys.stats("link"))
-        self.transport = {"tx_malformed": 0, "tx_unknown_sender": 0, "tx_late": 0, "tx_received": 0}
+        self.transport = {"tx_malformed": 0, "tx_unknown_sender": 0, "tx_late": 0, "tx_received": 0,
+                          "rx_published": 0}
         self.events: list[dict] = []
         self.controls: list[dict] = []  # run-time control requests, applied at the next step
         fp.subscribe(fp.keys.radio_tx_all, "tx")
@@ -103,6 +104,9 @@ class LinkProcess:
                 if k < self.next_k - 1:
                     self.transport["tx_late"] += 1  # paced mode: its step was already served
                 self.transport["tx_received"] += 1
+                if not fp.lockstep and self.positions:
+                    self._forward_now(k, src, payload)
+                    continue
                 self.pending.setdefault(k, []).append((src, payload))
             elif kind in ("cmd", "done"):
                 try:
@@ -172,6 +176,21 @@ class LinkProcess:
             self.events.append({"t_s": t, "text": f"control: {text}"})
             self.fp.session.put(self.fp.keys.events, json.dumps({"t_s": t, "text": f"control: {text}", "level": level}).encode())
 
+    def _forward_now(self, k: int, src: int, payload: bytes) -> None:
+        """Paced mode: hand a transmission to the model on arrival and forward what is due by the next step.
+
+        A message the model delivers at step k+1 (zero configured delay) is
+        forwarded at once instead of at the plant's next tick: the receiver
+        uses it at its next step either way, and the link adds no waiting of
+        its own (bench/bench_link_latency.py measures it).
+        """
+        pos = self.positions.get(k) or self.positions[max(self.positions)]
+        for dst in self.dsts[src]:
+            self.model.send(k * self.dt, src, dst, payload, self.info_bits, pos)
+        for d in self.model.deliver_due((k + 1) * self.dt):
+            self.pub_rx[(d.dst, d.src)].put(d.payload, attachment=RX_ATT.pack(k + 1, 0))
+            self.transport["rx_published"] += 1
+
     def _serve_ready(self) -> None:
         """Lockstep: serve every step whose previous step is completely reported."""
         participants = self.n + 1  # vessels and the leader
@@ -206,6 +225,7 @@ class LinkProcess:
         for order, d in enumerate(self.model.deliver_due(t)):
             self.pub_rx[(d.dst, d.src)].put(d.payload, attachment=RX_ATT.pack(k, order))
             counts[d.dst] += 1
+            self.transport["rx_published"] += 1
         for j, c in counts.items():
             self.pub_sync[j].put(SYNC.pack(k, c))
         self.next_k = k + 1

@@ -33,7 +33,7 @@ import zenoh
 from usvfleet import defaults as D
 from usvfleet.build import build_plant, edge_names
 from usvfleet.inproc import n_steps_of
-from usvfleet.proc import CLOCK, CMD, DONE, ONBOARD, STOP_STEP, TICK_HEAD, FleetProcess, add_process_args, run_main, sender_of
+from usvfleet.proc import peak_rss_mb, CLOCK, CMD, DONE, ONBOARD, STOP_STEP, TICK_HEAD, FleetProcess, add_process_args, run_main, sender_of
 from usvfleet.record import RunRecorder, write_summary
 from usvfleet.transport import LivenessWatcher
 
@@ -261,6 +261,7 @@ class PlantProcess:
             "realtime_factor": steps * self.dt / wall_s if wall_s > 0 else None,
             "late_steps": self.late_steps, "late_commands": self.late_commands,
             "malformed_rx": self.fp.counters.malformed,
+            "cpu_s": time.process_time(), "max_rss_mb": peak_rss_mb(),
         })
 
 

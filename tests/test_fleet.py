@@ -122,6 +122,9 @@ def test_fleet_equals_inprocess(lockstep_runs, tmp_path):
     assert fleet["network"]["total"]["sent"] == ref.summary["network"]["total"]["sent"]
     assert fleet["network"]["total"]["delivered"] == fleet["network"]["total"]["sent"]  # ideal links
     assert fleet["transport"]["tx_late"] == 0 and fleet["transport"]["tx_malformed"] == 0
+    # nothing lost below the emulator: every delivery the link made reached its vessel
+    assert sum(fleet[str(i)]["rx_received"] for i in range(1, 6)) == fleet["transport"]["rx_published"]
+    assert fleet["transport"]["rx_published"] <= fleet["network"]["total"]["delivered"]
 
 
 def test_two_lockstep_runs_identical(lockstep_runs):
@@ -316,6 +319,11 @@ def test_fleet_equals_inprocess_under_impairments(tmp_path):
     fleet = json.loads((out / "summary.json").read_text())
     tot = fleet["network"]["total"]
     assert tot["dropped"]["partition"] > 0 and sum(tot["dropped"].values()) > tot["dropped"]["partition"]
+    # every delivery the link made reached its vessel; what the model marked delivered
+    # but was still in flight at the last step is the only difference
+    assert sum(fleet[str(i)]["rx_received"] for i in range(1, 6)) == fleet["transport"]["rx_published"]
+    in_flight = tot["delivered"] + tot["duplicated"] - fleet["transport"]["rx_published"]
+    assert 0 <= in_flight <= 20
     assert (out / "radio.csv").read_text() == (tmp_path / "inproc" / "radio.csv").read_text()  # message by message
     for i in range(1, 6):
         assert fleet[str(i)]["trigger_times_s"] == ref.summary[str(i)]["trigger_times_s"]
@@ -347,3 +355,19 @@ def test_net_set_changes_links_of_a_running_fleet(tmp_path):
     summary = json.loads((out / "summary.json").read_text())
     assert summary["network"]["total"]["dropped"]["down"] > 0
     assert any(e["text"].startswith("control: link down") for e in summary["events"])
+
+
+def test_fleet_run_records_a_rerun_recording(lockstep_runs):
+    from viz.reader import read_recording, verify_recording
+
+    out = lockstep_runs[0]
+    rrd = out / "recording.rrd"
+    assert rrd.exists()
+    verify_recording(rrd)  # `rerun rrd verify` through the real binary
+    rec = read_recording(rrd)
+    summary = json.loads((out / "summary.json").read_text())
+    assert rec.trigger_events == sum(summary[str(i)]["triggers"] for i in range(1, 6))
+    assert rec.triggers_per_vessel == {i: summary[str(i)]["triggers"] for i in range(1, 6)}
+    assert rec.sim_time_min_s == 0.0 and rec.sim_time_max_s >= 9.5
+    for entity in ("/map/earth/vessels", "/map/earth/leader", "/errors/norm", "/distances/actual", "/events"):
+        assert entity in rec.entity_paths

@@ -103,3 +103,23 @@ def test_ablation_literal_rotation_diverges(paper):
 def test_ablation_quantize_after_triggers_more(paper):
     after = run(quantize="after").summary
     assert total_triggers(after) > 2 * total_triggers(paper[0].summary)
+
+
+def test_simulate_cli_writes_recording_and_figures(tmp_path):
+    import os
+    import subprocess
+    import sys
+
+    from viz.reader import read_recording, verify_recording
+
+    out = tmp_path / "sim"
+    r = subprocess.run([sys.executable, "-m", "usvfleet.cli", "simulate", "--duration", "8", "--out", str(out)],
+                       capture_output=True, text=True, timeout=120, env={**os.environ, "CI": "true"})
+    assert r.returncode == 0, r.stderr
+    for f in ("fig4_formation.png", "fig5_errors.png", "fig6_distances.png", "fig7_triggers.png", "radio.csv"):
+        assert (out / f).stat().st_size > 1000
+    verify_recording(out / "recording.rrd")
+    rec = read_recording(out / "recording.rrd")
+    s = json.loads((out / "summary.json").read_text())
+    assert rec.trigger_events == sum(s[str(i)]["triggers"] for i in IDS)
+    assert rec.sim_time_max_s == pytest.approx(8.0, abs=0.25)

@@ -358,6 +358,7 @@ def build_summary(sc: S.Scenario, out: Path, collector: Collector | None, status
         s["messages_sent"] = f.get("messages_sent")
         s["bits_sent"] = f.get("bits_sent")
         s["malformed_rx"] = f.get("malformed_rx")
+        s["rx_received"] = f.get("rx_received")
         s["tau_min_s"] = fp.vessel(i).tau_min_s
         if not f:
             s["lost"] = True  # no final figures: the process died
@@ -371,4 +372,7 @@ def build_summary(sc: S.Scenario, out: Path, collector: Collector | None, status
         name: {"cpu_s": f.get("cpu_s"), "max_rss_mb": f.get("max_rss_mb"), "declared_keys": f.get("declared_keys", [])}
         for name, f in sorted(finals.items())
     }
+    if plant_info:
+        summary["processes"]["plant"] = {"cpu_s": plant_info.get("cpu_s"), "max_rss_mb": plant_info.get("max_rss_mb"),
+                                         "declared_keys": []}
     return summary

@@ -131,7 +131,7 @@ class FleetProcess:
     def publish_final(self, stats: dict[str, Any]) -> None:
         """Publish this process's final figures (plus its CPU time and peak resident memory)."""
         ru = resource.getrusage(resource.RUSAGE_SELF)
-        stats = {**stats, "cpu_s": ru.ru_utime + ru.ru_stime, "max_rss_mb": ru.ru_maxrss / 1024.0}
+        stats = {**stats, "cpu_s": ru.ru_utime + ru.ru_stime, "max_rss_mb": peak_rss_mb()}
         self.session.put(self.keys.stats(f"final/{self.name}"), json.dumps(stats).encode(),
                          congestion_control=zenoh.CongestionControl.BLOCK)
 
@@ -147,6 +147,17 @@ class FleetProcess:
             except Exception:  # noqa: BLE001
                 pass
         self.session.close()
+
+
+def peak_rss_mb() -> float | None:
+    """Peak resident memory of this process (VmHWM; ``ru_maxrss`` would carry the parent's over exec)."""
+    try:
+        for line in Path("/proc/self/status").read_text().splitlines():
+            if line.startswith("VmHWM:"):
+                return int(line.split()[1]) / 1024.0
+    except OSError:
+        pass
+    return None
 
 
 def step_of(attachment: bytes | None) -> int | None:

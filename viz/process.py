@@ -62,7 +62,8 @@ def main(argv: list[str] | None = None) -> int:
             ticks = [b for b in batch if b[0] == "tick"]
             newest = ticks[-1] if ticks else None
             dropped += max(len(ticks) - 1, 0)
-            for kind, key, payload, _ in batch:
+            for item in batch:
+                kind, key, payload, _ = item
                 try:
                     if kind == "trigger":
                         k, t, ix, iy = TRIGGER.unpack(payload)
@@ -76,7 +77,7 @@ def main(argv: list[str] | None = None) -> int:
                     elif kind == "event":
                         d = json.loads(payload)
                         viz.event(float(d["t_s"]), str(d["text"]), str(d.get("level", "INFO")))
-                    elif kind == "tick" and (kind, key, payload, _) is newest:
+                    elif kind == "tick" and item is newest:
                         k, t, _tx = TICK_HEAD.unpack_from(payload)
                         if k == STOP_STEP:
                             done = True
@@ -86,10 +87,15 @@ def main(argv: list[str] | None = None) -> int:
                             raise ValueError("truth frame size")
                         pos = np.stack([body[2::3], body[3::3]], axis=1)
                         viz.state(int(k), float(t), pos, body[4::3].copy(), (float(body[0]), float(body[1])), link_state)
-                except (struct.error, ValueError, KeyError, TypeError):
+                except (struct.error, ValueError, KeyError, TypeError) as err:
                     fp.counters.malformed += 1
+                    if fp.counters.malformed <= 3:
+                        print(f"viz: dropped a malformed {kind} sample: {err!r}", flush=True)
             if any(b[0] == "tick" and TICK_HEAD.unpack_from(b[2])[0] == STOP_STEP for b in ticks if len(b[2]) >= TICK_HEAD.size):
                 done = True
+        st = viz.log.stats
+        print(f"viz: {st.states_in} truth frames in, {st.map_frames} map and {st.scalar_frames} scalar frames logged, "
+              f"{st.triggers} triggers, {dropped} stale frames skipped", flush=True)
         fp.publish_final({"name": "viz", "dropped_frames": dropped, "malformed": fp.counters.malformed,
                           "rrd": str(viz.rrd_path) if viz.rrd_path else None, "declared_keys": fp.declared_keys})
         return 0
