@@ -206,6 +206,13 @@ def launch(sc: S.Scenario, out: Path, *, clock: str = "lockstep", speed: float =
                         "summary": None, "error": error}
             group.spawn("plant", [py, "-m", "plant.process", *common, *(["--also-wait", viz] if viz else [])])
             status, error = _watch(group, collector, sc, progress, wall0)
+            if status != "completed":  # tell the viewer before everything stops
+                with collector.lock:
+                    t_now = float(collector.progress.get("t_s", 0.0))
+                what = error.splitlines()[0] if error else status
+                session.put(keys.events, json.dumps({"t_s": t_now, "text": f"run {status}: {what}",
+                                                     "level": "ERROR"}).encode())
+                time.sleep(0.1)
             # the other processes finish by themselves after the plant's stop marker
             expected = {"link", "leader"} | {f"vessel-{i}" for i in range(1, fp.n + 1)}
             _wait_finals(collector, expected, 5.0 if status == "completed" else 0.0)
