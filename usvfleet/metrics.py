@@ -14,9 +14,14 @@ steady-state RMS error
     ``t_k >= t_end / 2`` (the second half of the run) and every vessel.
 convergence time
     The first sample time ``t_c`` from which *every* vessel stays within
-    ``tolerance_m`` of its slot until the end of the run. ``inf`` if the last
-    sample is outside the tolerance (the run never converges). A run
-    *converges* iff its convergence time is finite.
+    ``tolerance_m`` of its slot until the end of the run; ``inf`` if the last
+    sample is outside the tolerance.
+converged
+    The run has settled: its convergence time is at most
+    ``t0 + settle_fraction (t_end - t0)`` (default 3/4), i.e. every vessel
+    stayed within the tolerance at least over the final quarter of the run (a
+    formation that merely happens to be inside the band at the last sample
+    does not count).
 neighbour-distance band
     Smallest and largest distance between graph neighbours over the second
     half, and the largest deviation from the desired distance
@@ -40,6 +45,9 @@ from netem import DROP_REASONS  # every drop reason gets a ``drops_*`` column
 
 DEFAULT_TOLERANCE_M = 0.5
 """Convergence tolerance of :func:`convergence_time_s` (m)."""
+
+DEFAULT_SETTLE_FRACTION = 0.75
+"""A run *converges* if its convergence time is at most this fraction of the run."""
 
 
 
@@ -65,6 +73,14 @@ def steady_state_rms_m(t_s: np.ndarray, errors_m: np.ndarray, from_fraction: flo
     if norms.size == 0:
         return math.nan
     return float(math.sqrt(np.mean(norms**2)))
+
+
+def settled(t_s: np.ndarray, convergence_s: float, settle_fraction: float = DEFAULT_SETTLE_FRACTION) -> bool:
+    """Whether a convergence time lies within the first ``settle_fraction`` of the run."""
+    t_s = np.asarray(t_s, dtype=float)
+    if t_s.size == 0 or not math.isfinite(convergence_s):
+        return False
+    return convergence_s <= t_s[0] + settle_fraction * (t_s[-1] - t_s[0]) + 1e-9
 
 
 def max_error_m(t_s: np.ndarray, errors_m: np.ndarray, from_fraction: float = 0.0) -> float:
@@ -218,7 +234,8 @@ def _num(value: Any) -> float:
 # ------------------------------------------------------------------ whole run
 def run_metrics(t_s: np.ndarray, positions_m: np.ndarray, errors_m: np.ndarray, neighbor_distances_m: np.ndarray,
                 summary: Mapping[str, Any], desired_distances_m: Sequence[float] | None = None,
-                tolerance_m: float = DEFAULT_TOLERANCE_M) -> dict[str, float]:
+                tolerance_m: float = DEFAULT_TOLERANCE_M,
+                settle_fraction: float = DEFAULT_SETTLE_FRACTION) -> dict[str, float]:
     """Every metric of one run (the metric columns of ``results.csv``).
 
     Parameters
@@ -237,12 +254,15 @@ def run_metrics(t_s: np.ndarray, positions_m: np.ndarray, errors_m: np.ndarray, 
         Desired neighbour distances (m).
     tolerance_m : float
         Convergence tolerance (m).
+    settle_fraction : float
+        ``converged`` needs a convergence time within this fraction of the run.
 
     Returns
     -------
     dict
         ``rms_error_ss_m``, ``max_error_m``, ``max_error_ss_m``,
-        ``final_error_max_m``, ``convergence_time_s``, ``converged`` (1.0/0.0),
+        ``final_error_max_m``, ``convergence_time_s``, ``converged`` (1.0/0.0, see
+        :func:`settled`),
         ``nbr_dist_min_m``, ``nbr_dist_max_m``, ``nbr_dist_dev_max_m``,
         ``min_separation_m``, then :func:`communication_metrics` and
         :func:`link_metrics`.
@@ -256,7 +276,7 @@ def run_metrics(t_s: np.ndarray, positions_m: np.ndarray, errors_m: np.ndarray, 
         "max_error_ss_m": max_error_m(t_s, errors_m, 0.5),
         "final_error_max_m": float(norms[-1].max()) if norms.size else math.nan,
         "convergence_time_s": conv,
-        "converged": 1.0 if math.isfinite(conv) else 0.0,
+        "converged": 1.0 if settled(t_s, conv, settle_fraction) else 0.0,
         "nbr_dist_min_m": lo,
         "nbr_dist_max_m": hi,
         "nbr_dist_dev_max_m": dev,

@@ -208,28 +208,56 @@ def cell_stats(cell: list[dict[str, Any]]) -> dict[str, float]:
 
 
 def breaking_points(view: BlockView, lost_rms_m: float) -> list[dict[str, Any]]:
-    """Per facet and strategy: where it stops converging and where it loses the formation."""
+    """Per facet and strategy: where it stops converging and where it loses the formation.
+
+    ``stops_at``: the first tested value (in increasing stress) from which on the
+    condition no longer converges at any tested value; ``first_fail``: the first
+    value where it does not converge; ``lost_at``: the first value from which on
+    the median steady-state RMS error stays above ``lost_rms_m``. ``None``: not
+    within the tested range.
+    """
     out = []
     for key_vals, rows in view.facets():
         for strategy in view.strategies(rows):
             cells = view.cells(rows, strategy)
-            stop = lost = None
-            for x, cell in cells:
-                st = cell_stats(cell)
-                if stop is None and not st["converged_fraction"] >= 0.5:
-                    stop = x
-                if lost is None and not st["rms_median"] <= lost_rms_m:
-                    lost = x
+            stats = [(x, cell_stats(cell)) for x, cell in cells]
+            fails = [not st["converged_fraction"] >= 0.5 for _, st in stats]
+            lost = [not st["rms_median"] <= lost_rms_m for _, st in stats]
             out.append({"facet": key_vals, "facet_title": view.facet_title(key_vals), "strategy": strategy,
-                        "stops_at": stop, "lost_at": lost, "tested": [x for x, _ in cells]})
+                        "stops_at": _from_on(stats, fails), "first_fail": next((x for (x, _), f in zip(stats, fails)
+                                                                                 if f), None),
+                        "lost_at": _from_on(stats, lost), "tested": [x for x, _ in cells]})
     return out
+
+
+def _from_on(stats: list[tuple[Any, dict[str, float]]], flags: list[bool]) -> Any:
+    """First x from which every later flag is set (None if the last one is not)."""
+    start = None
+    for (x, _), flag in zip(stats, flags):
+        if flag and start is None:
+            start = x
+        elif not flag:
+            start = None
+    return start
+
+
+def _x_text(view: BlockView, value: Any) -> str:
+    """An x value with its unit (loss rates in %)."""
+    if view.x_axis == "network.default.loss" and _is_number(value):
+        return f"{100 * value:g} %"
+    unit = ""
+    if _is_number(value) and math.isfinite(value):
+        unit = " bit/s" if view.x_axis == "network.default.rate_bps" else (" s" if view.x_axis.endswith("_s") else "")
+    return value_label(value) + unit
 
 
 def _stress_text(view: BlockView, value: Any, tested: list[Any]) -> str:
     if value is None:
-        last = value_label(tested[-1]) if tested else "?"
-        return f"never (tested up to {last})"
-    return value_label(value) + (" bit/s" if view.x_axis == "network.default.rate_bps" else "")
+        return f"never (tested up to {_x_text(view, tested[-1]) if tested else '?'})"
+    text = _x_text(view, value)
+    if tested and value == tested[0]:
+        text += " (the least stress tested)"
+    return text
 
 
 def bits_comparison(rows: list[dict[str, Any]], baseline_blocks: list[str], slack: float, out: Path) -> dict[str, Any]:
@@ -243,6 +271,8 @@ def bits_comparison(rows: list[dict[str, Any]], baseline_blocks: list[str], slac
         table.append({"strategy": strategy, "period_s": period, "runs": cell,
                       "rms": _median(r["rms_error_ss_m"] for r in cell),
                       "bits": _median(r["info_bits_total"] for r in cell),
+                      "messages": _median(r["messages_total"] for r in cell),
+                      "bits_per_message": _median(r["info_bits_per_message"] for r in cell),
                       "bits_per_vessel_s": _median(r["info_bits_per_vessel_s"] for r in cell),
                       "msgs_per_vessel_s": _median(r["messages_per_vessel_s"] for r in cell),
                       "link_bits_per_s": _median(r["link_bits_per_s"] for r in cell),
@@ -293,32 +323,46 @@ def headline_text(comp: dict[str, Any], points: dict[str, tuple[BlockView, list[
     st, rawc, rawf = comp.get("st"), comp.get("raw_comparable"), comp.get("raw_fastest")
     if st is not None and rawf is not None:
         text = (f"On ideal links the self-triggered index-only scheme sends {st['bits_per_vessel_s']:.1f} information "
-                f"bit/s per vessel ({st['bits']:.0f} bits in all, steady-state RMS error {st['rms']:.3f} m). ")
+                f"bit/s per vessel ({st['bits']:.0f} bits from the whole fleet, steady-state RMS formation error "
+                f"{st['rms']:.3f} m). ")
         if rawc is not None:
-            text += (f"The cheapest periodic-raw setting with no larger error (period {rawc['period_s']:g} s, "
-                     f"{rawc['rms']:.3f} m) sends {rawc['bits_per_vessel_s']:.0f} bit/s per vessel: "
-                     f"**{rawc['bits'] / st['bits']:.1f} times fewer bits** for the self-triggered scheme at "
-                     f"comparable formation error")
+            enc = rawc["bits_per_message"] / st["bits_per_message"]
+            msg = rawc["messages"] / st["messages"]
+            text += (f"The cheapest periodic-raw setting with no larger error is a period of {rawc['period_s']:g} s "
+                     f"({rawc['rms']:.3f} m, {rawc['bits_per_vessel_s']:.0f} bit/s per vessel): the self-triggered "
+                     f"scheme sends **{rawc['bits'] / st['bits']:.1f} times fewer bits at comparable formation "
+                     f"error** ({enc:.1f} times from the encoding, {rawc['bits_per_message']:.0f} against "
+                     f"{st['bits_per_message']:.0f} bits per message, and {msg:.2f} times from sending fewer "
+                     f"messages)")
         else:
-            text += ("No tested periodic-raw period reaches the self-triggered error; the lowest periodic-raw error "
-                     f"is {min(e['rms'] for e in comp['table'] if e['strategy'] == 'periodic-raw'):.3f} m")
-        text += (f" ({rawf['bits'] / st['bits']:.0f} times fewer than periodic-raw at {1.0 / rawf['period_s']:g} Hz, "
-                 f"whose error is {rawf['rms']:.3f} m).")
+            best = min(e["rms"] for e in comp["table"] if e["strategy"] == "periodic-raw")
+            text += (f"No tested periodic-raw period reaches the self-triggered error (the best periodic-raw error is "
+                     f"{best:.3f} m)")
+        text += (f"; against periodic-raw at {1.0 / rawf['period_s']:g} Hz ({rawf['rms']:.3f} m) the factor is "
+                 f"{rawf['bits'] / st['bits']:.1f}.")
         fate = comp.get("fate", {})
-        if "st" in fate and rawc is not None and "raw_comparable" in fate:
-            text += (f" Recomputed from the fate logs: {fate['raw_comparable'] / fate['st']:.1f} times "
-                     f"({fate['raw_fastest'] / fate['st']:.0f} times at {1.0 / rawf['period_s']:g} Hz).")
+        if "st" in fate and rawc is not None and "raw_comparable" in fate and "raw_fastest" in fate:
+            text += (f" Recomputed from the fate logs (`radio.csv`): {fate['raw_comparable'] / fate['st']:.1f} and "
+                     f"{fate['raw_fastest'] / fate['st']:.1f} times.")
         parts.append(text)
+    clauses = []
     for name, (view, bps) in points.items():
         by_facet: dict[str, list[dict[str, Any]]] = defaultdict(list)
         for p in bps:
             by_facet[p["facet_title"]].append(p)
         for facet, entries in by_facet.items():
-            where = f"{axis_label(view.x_axis)}" + (f" ({facet})" if facet else "")
-            clause = "; ".join(f"{p['strategy']} {_stress_text(view, p['stops_at'], p['tested'])}" for p in entries)
-            parts.append(f"Stops converging (block {name}, {where}): {clause}.")
-    parts.append(f"(A run converges when every vessel stays within {tolerance_m:g} m of its slot from some time on; "
-                 f"a condition stops converging when fewer than half of its seeds converge.)")
+            where = axis_label(view.x_axis) + (f" ({facet})" if facet else "") + f" [block {name}]"
+            items = []
+            for p in entries:
+                item = f"{p['strategy']} {_stress_text(view, p['stops_at'], p['tested'])}"
+                if p["lost_at"] is not None:
+                    item += f", formation lost from {_stress_text(view, p['lost_at'], p['tested'])}"
+                items.append(item)
+            clauses.append(f"{where}: " + "; ".join(items))
+    if clauses:
+        parts.append("**Stops converging** (from this value on, fewer than half of the seeds settle within "
+                     f"{tolerance_m:g} m of the slots over the final quarter of the run; \"formation lost\": median "
+                     f"steady-state RMS error above {lost_rms_m:g} m) under " + ". Under ".join(clauses) + ".")
     return " ".join(parts)
 
 
@@ -355,13 +399,16 @@ def _x_positions(view: BlockView) -> tuple[dict[Any, float], list[float], list[s
 
 
 def plot_block(view: BlockView, path: Path, tolerance_m: float, lost_rms_m: float) -> None:
-    """``block_<name>.png``: error, converged fraction and bits against the block's x axis."""
+    """``block_<name>.png``: error, converged share, bits and delivered share against the block's x axis."""
+    import textwrap
+
     plt = _plt()
     facets = view.facets()
     ncols = max(len(facets), 1)
-    fig, axes = plt.subplots(3, ncols, figsize=(4.3 * ncols + 0.6, 9.0), squeeze=False, sharex="col")
+    fig, axes = plt.subplots(4, ncols, figsize=(max(4.0 * ncols + 0.8, 7.0), 10.5), squeeze=False, sharex="col",
+                             sharey="row")
     pos, ticks, labels, log = _x_positions(view)
-    n_strat = 4
+    handles: dict[str, Any] = {}
     for c, (key_vals, rows) in enumerate(facets):
         strategies = view.strategies(rows)
         for k, strategy in enumerate(strategies):
@@ -371,44 +418,51 @@ def plot_block(view: BlockView, path: Path, tolerance_m: float, lost_rms_m: floa
             colour = STRATEGY_COLOURS.get(strategy, "grey")
             marker = STRATEGY_MARKERS.get(strategy, "x")
             xs = [pos[json.dumps(x, default=str)] for x, _ in cells]
-            if not view.numeric:  # dodge categories
-                xs = [x + (k - (n_strat - 1) / 2) * 0.12 for x in xs]
+            if not view.numeric:  # dodge the strategies within a category
+                xs = [x + (k - (len(strategies) - 1) / 2) * 0.16 for x in xs]
             stats = [cell_stats(cell) for _, cell in cells]
-            med = [s["rms_median"] for s in stats]
-            lo = [s["rms_min"] for s in stats]
-            hi = [s["rms_max"] for s in stats]
             ls = "-" if view.numeric else "none"
             ax = axes[0, c]
-            ax.plot(xs, med, ls=ls, marker=marker, color=colour, label=strategy, ms=5)
+            (line,) = ax.plot(xs, [s["rms_median"] for s in stats], ls=ls, marker=marker, color=colour, ms=5)
+            handles[strategy] = line
+            lo = [s["rms_min"] for s in stats]
+            hi = [s["rms_max"] for s in stats]
             if view.numeric:
                 ax.fill_between(xs, lo, hi, color=colour, alpha=0.15, lw=0)
             else:
                 ax.vlines(xs, lo, hi, color=colour, alpha=0.6)
             axes[1, c].plot(xs, [s["converged_fraction"] for s in stats], ls=ls, marker=marker, color=colour, ms=5)
             axes[2, c].plot(xs, [s["bits_median"] for s in stats], ls=ls, marker=marker, color=colour, ms=5)
+            axes[3, c].plot(xs, [s["delivered_median"] for s in stats], ls=ls, marker=marker, color=colour, ms=5)
         ax = axes[0, c]
         ax.set_yscale("log")
-        ax.axhline(tolerance_m, color="k", lw=0.8, ls=":", label=f"tolerance {tolerance_m:g} m")
-        ax.axhline(lost_rms_m, color="k", lw=0.8, ls="--", label=f"lost {lost_rms_m:g} m")
-        ax.set_title(view.facet_title(key_vals) or view.description, fontsize=9)
+        handles[f"tolerance {tolerance_m:g} m"] = ax.axhline(tolerance_m, color="k", lw=0.8, ls=":")
+        handles[f"formation lost {lost_rms_m:g} m"] = ax.axhline(lost_rms_m, color="k", lw=0.8, ls="--")
+        if len(facets) > 1:
+            ax.set_title(view.facet_title(key_vals), fontsize=9)
         axes[1, c].set_ylim(-0.05, 1.05)
         axes[2, c].set_yscale("log")
-        for r in range(3):
+        axes[3, c].set_ylim(-0.05, 1.05)
+        for r in range(4):
             axes[r, c].grid(True, which="both", alpha=0.3)
             if log:
                 axes[r, c].set_xscale("log")
+                axes[r, c].minorticks_off()
             axes[r, c].set_xticks(ticks)
-            axes[r, c].set_xticklabels(labels, rotation=30 if not view.numeric else 0, fontsize=8)
-            axes[r, c].minorticks_off() if log else None
-            if view.x_axis in DECREASING_STRESS and not axes[r, c].xaxis_inverted():
-                axes[r, c].invert_xaxis()
-        axes[2, c].set_xlabel(axis_label(view.x_axis or ""))
+            axes[r, c].set_xticklabels(labels, rotation=0 if view.numeric else 25, fontsize=8)
+        if view.x_axis in DECREASING_STRESS:
+            axes[0, c].invert_xaxis()  # shared x: inverts the column; stress grows to the right
+        axes[3, c].set_xlabel(axis_label(view.x_axis or "") + ("  (stress grows to the right)"
+                                                                 if view.x_axis in DECREASING_STRESS else ""))
     axes[0, 0].set_ylabel("steady-state RMS error (m)\nmedian, band min..max")
-    axes[1, 0].set_ylabel("fraction of seeds\nthat converge")
-    axes[2, 0].set_ylabel("information bit/s\nper vessel")
-    axes[0, 0].legend(fontsize=7, loc="best")
-    fig.suptitle(f"block {view.name}: {view.description}", fontsize=10)
-    fig.tight_layout()
+    axes[1, 0].set_ylabel("share of seeds\nthat converge")
+    axes[2, 0].set_ylabel("information bit/s\nper vessel (median)")
+    axes[3, 0].set_ylabel("delivered share of\nmessage copies (median)")
+    fig.legend(list(handles.values()), list(handles), loc="upper center", ncol=min(len(handles), 6), fontsize=8,
+               bbox_to_anchor=(0.5, 0.955), frameon=False)
+    title = textwrap.fill(f"block {view.name}: {view.description}", width=int(24 * max(4.0 * ncols + 0.8, 7.0) / 2))
+    fig.suptitle(title, fontsize=10)
+    fig.tight_layout(rect=(0, 0, 1, 0.93))
     fig.savefig(path, dpi=110)
     plt.close(fig)
 
@@ -663,14 +717,16 @@ def write_report(out: Path, rows: list[dict[str, Any]] | None = None, grid_info:
         L.append("")
     if breaking:
         L.append("## Breaking points\n")
-        L.append("Stress value at which each strategy stops converging / loses the formation "
-                 "(\"never\": not within the tested range).\n")
-        L.append("| block | condition | strategy | stops converging at | loses the formation at |")
-        L.append("|---|---|---|---|---|")
+        L.append("Stress values, in increasing stress: the first where fewer than half of the seeds converge, the "
+                 "first from which on no tested value converges, and the first from which on the median "
+                 "steady-state RMS error stays above the lost threshold (\"never\": not within the tested range).\n")
+        L.append("| block | condition | strategy | first fails at | stops converging from | formation lost from |")
+        L.append("|---|---|---|---|---|---|")
         for name, (view, pts) in breaking.items():
             for p in pts:
                 L.append(f"| {name} | {axis_label(view.x_axis)}{', ' + p['facet_title'] if p['facet_title'] else ''} "
-                         f"| {p['strategy']} | {_stress_text(view, p['stops_at'], p['tested'])} "
+                         f"| {p['strategy']} | {_stress_text(view, p['first_fail'], p['tested'])} "
+                         f"| {_stress_text(view, p['stops_at'], p['tested'])} "
                          f"| {_stress_text(view, p['lost_at'], p['tested'])} |")
         L.append("")
     L.append("## Blocks\n")

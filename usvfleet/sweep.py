@@ -445,7 +445,7 @@ def expand(grid: Grid, runtime: str = "inproc") -> list[RunSpec]:
     """
     specs: list[RunSpec] = []
     seen: dict[str, str] = {}
-    base_cache: dict[str, S.Scenario] = {}
+    base_cache: dict[str, Any] = {}
     for block in grid.blocks:
         for combo in block.combinations():
             for seed in block.seeds:
@@ -472,7 +472,7 @@ def _short_repr(value: Any) -> str:
     return text if len(text) <= 60 else text[:57] + "..."
 
 
-def build_scenario(block: Block, params: dict[str, Any], seed: int, base_cache: dict[str, S.Scenario] | None = None,
+def build_scenario(block: Block, params: dict[str, Any], seed: int, base_cache: dict[str, Any] | None = None,
                    name: str | None = None) -> S.Scenario:
     """The validated scenario of one run of ``block`` (raises :class:`usvfleet.scenario.ScenarioError`)."""
     cache = base_cache if base_cache is not None else {}
@@ -482,7 +482,10 @@ def build_scenario(block: Block, params: dict[str, Any], seed: int, base_cache: 
     n_vessels = params.get("n_vessels")
     formation = params.get("formation", block.formation)
     if n_vessels is not None or formation is not None:
-        data = _generated_fleet(base, formation or "line", n_vessels, seed)
+        key = json.dumps(["generated", block.base, formation or "line", n_vessels, seed], default=str)
+        if key not in cache:
+            cache[key] = _generated_fleet(base, formation or "line", n_vessels, seed)
+        data = copy.deepcopy(cache[key])
     else:
         data = base.model_dump(mode="python")
     data["seed"] = seed
@@ -495,7 +498,7 @@ def build_scenario(block: Block, params: dict[str, Any], seed: int, base_cache: 
             continue
         apply_value(data, path, value)
     sc = S.validate_data(data)
-    _check_runnable(sc)
+    _check_runnable(sc, cache)
     return sc
 
 
@@ -514,11 +517,16 @@ def _generated_fleet(base: S.Scenario, kind: Any, n_vessels: Any, seed: int) -> 
     return gen
 
 
-def _check_runnable(sc: S.Scenario) -> None:
+def _check_runnable(sc: S.Scenario, cache: dict[str, Any]) -> None:
     """Derived parameters and every directed link's parameters (errors a run would hit at start)."""
     from .build import radio_links
 
-    fp = S.resolve(sc)
+    # resolve() depends on the fleet only (its Gamma_inf costs seconds for 50 vessels): once per fleet
+    key = "resolved:" + json.dumps([sc.vessels, sc.topology, sc.trigger, sc.quantizer, sc.actuators],
+                                   default=lambda m: m.model_dump(mode="python"), sort_keys=True)
+    fp = cache.get(key)
+    if fp is None:
+        fp = cache[key] = S.resolve(sc)
     for src, dst in radio_links(fp):
         try:
             sc.network.params_for(src, dst)
