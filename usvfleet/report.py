@@ -23,13 +23,15 @@
 
 Definitions (also written into the report)
 ------------------------------------------
-*converges*: a run converges if its convergence time is finite: from some
-time on every vessel stays within ``tolerance_m`` (default 0.5 m) of its slot
-until the end. A condition (strategy, axis value) *converges* if at least half
-of its seeds converge. A strategy *stops converging* along an axis at the
-first value, in increasing stress, where it does not. It *loses the formation*
-at the first value where the median steady-state RMS error exceeds
-``lost_rms_m`` (default 1 m).
+*converges*: a run converges if it settles: every vessel stays within
+``tolerance_m`` (default 0.5 m) of its slot from its convergence time to the
+end, and that time lies in the first three quarters of the run (column
+``converged`` of :mod:`usvfleet.metrics`). A condition (strategy, axis value)
+*converges* if at least half of its seeds converge. Along an axis, in
+increasing stress, a strategy *first fails* at the first value where it does
+not converge, *stops converging* at the first value from which on no tested
+value converges, and *loses the formation* from the first value from which on
+the median steady-state RMS error stays above ``lost_rms_m`` (default 1 m).
 
 *comparable formation error*: the headline compares the self-triggered
 scheme with the cheapest periodic-raw setting (over the tested periods, ideal
@@ -245,6 +247,8 @@ def _x_text(view: BlockView, value: Any) -> str:
     """An x value with its unit (loss rates in %)."""
     if view.x_axis == "network.default.loss" and _is_number(value):
         return f"{100 * value:g} %"
+    if view.x_axis == "network.default.rate_bps" and value == math.inf:
+        return "unlimited capacity"
     unit = ""
     if _is_number(value) and math.isfinite(value):
         unit = " bit/s" if view.x_axis == "network.default.rate_bps" else (" s" if view.x_axis.endswith("_s") else "")
@@ -354,7 +358,15 @@ def headline_text(comp: dict[str, Any], points: dict[str, tuple[BlockView, list[
             where = axis_label(view.x_axis) + (f" ({facet})" if facet else "") + f" [block {name}]"
             items = []
             for p in entries:
-                item = f"{p['strategy']} {_stress_text(view, p['stops_at'], p['tested'])}"
+                if p["stops_at"] is not None and p["tested"] and p["stops_at"] == p["tested"][0]:
+                    item = f"{p['strategy']} does not converge even at {_x_text(view, p['tested'][0])}"
+                elif p["stops_at"] is None and p["first_fail"] is not None:
+                    item = (f"{p['strategy']} converges at the most stress tested but not at every value "
+                            f"(first fails at {_x_text(view, p['first_fail'])})")
+                else:
+                    item = f"{p['strategy']} {_stress_text(view, p['stops_at'], p['tested'])}"
+                    if p["first_fail"] is not None and p["first_fail"] != p["stops_at"]:
+                        item += f" (first fails at {_x_text(view, p['first_fail'])})"
                 if p["lost_at"] is not None:
                     item += f", formation lost from {_stress_text(view, p['lost_at'], p['tested'])}"
                 items.append(item)
@@ -458,9 +470,9 @@ def plot_block(view: BlockView, path: Path, tolerance_m: float, lost_rms_m: floa
     axes[1, 0].set_ylabel("share of seeds\nthat converge")
     axes[2, 0].set_ylabel("information bit/s\nper vessel (median)")
     axes[3, 0].set_ylabel("delivered share of\nmessage copies (median)")
-    fig.legend(list(handles.values()), list(handles), loc="upper center", ncol=min(len(handles), 6), fontsize=8,
+    fig.legend(list(handles.values()), list(handles), loc="upper center", ncol=min(len(handles), 3 * ncols), fontsize=8,
                bbox_to_anchor=(0.5, 0.955), frameon=False)
-    title = textwrap.fill(f"block {view.name}: {view.description}", width=int(24 * max(4.0 * ncols + 0.8, 7.0) / 2))
+    title = textwrap.fill(f"block {view.name}" + (f": {view.description}" if view.description else ""), width=int(24 * max(4.0 * ncols + 0.8, 7.0) / 2))
     fig.suptitle(title, fontsize=10)
     fig.tight_layout(rect=(0, 0, 1, 0.93))
     fig.savefig(path, dpi=110)
@@ -690,10 +702,12 @@ def write_report(out: Path, rows: list[dict[str, Any]] | None = None, grid_info:
     L.append(f"- *Formation error* of a vessel: distance from its slot, |eta_i - eta_id - eta0| (m). "
              f"*Steady-state RMS error*: RMS over the second half of the run and over all vessels.\n"
              f"- *Convergence time*: first time from which every vessel stays within {tolerance_m:g} m of its slot "
-             f"until the end; a run *converges* iff it exists. A condition (strategy, value) converges if at least "
-             f"half of its seeds do; a strategy *stops converging* at the first value, in increasing stress, where "
-             f"it does not, and *loses the formation* where the median steady-state RMS error exceeds "
-             f"{lost_rms_m:g} m.\n"
+             f"until the end (\"never\" if the run ends outside). A run *converges* if its convergence time lies in "
+             f"the first three quarters of the run (it then held the formation at least over the final quarter). A "
+             f"condition (strategy, value) converges if at least half of its seeds do. Along a stress axis a "
+             f"strategy *first fails* at the first value where it does not converge, *stops converging* at the "
+             f"first value from which on no tested value converges, and *loses the formation* from the first value "
+             f"from which on the median steady-state RMS error stays above {lost_rms_m:g} m.\n"
              f"- *Bits*: information bits of the followers' messages (10 per message for the index strategies with "
              f"P = 31, 128 for periodic-raw); the leader's beacon is counted apart. *Link-level bits*: every copy on "
              f"every directed link, headers included. *Comparable error*: the cheapest periodic-raw period (ideal "

@@ -147,6 +147,7 @@ import sys
 import time
 import tomllib
 import traceback
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, TextIO
@@ -946,7 +947,8 @@ def _fmt_s(seconds: float) -> str:
 
 
 def run_sweep(grid: Grid, out: Path, *, runtime: str = "inproc", jobs: int = 2, resume: bool = False,
-              progress: bool = True, report: bool = True, stream: TextIO | None = None) -> dict[str, Any]:
+              progress: bool = True, report: bool = True, stream: TextIO | None = None,
+              only: Callable[[RunSpec], bool] | None = None) -> dict[str, Any]:
     """Expand, validate, run and report a grid into ``out``.
 
     Parameters
@@ -965,6 +967,8 @@ def run_sweep(grid: Grid, out: Path, *, runtime: str = "inproc", jobs: int = 2, 
         Show the progress bar on ``stream`` (stderr).
     report : bool
         Write ``report.md`` and the plots.
+    only : callable, optional
+        Keep only the runs for which it returns True (benchmarks run subsets).
 
     Returns
     -------
@@ -984,6 +988,8 @@ def run_sweep(grid: Grid, out: Path, *, runtime: str = "inproc", jobs: int = 2, 
     if jobs < 1:
         raise GridError(f"--jobs: must be >= 1, got {jobs}")
     specs = expand(grid, runtime)  # every scenario validated before anything runs
+    if only is not None:
+        specs = [s for s in specs if only(s)]
     tolerance_m = float(grid.report.get("tolerance_m", DEFAULT_TOLERANCE_M))
     out = Path(out)
     runs_dir = out / "runs"
@@ -1169,8 +1175,8 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         print(f"usvfleet sweep: invalid grid:\n{err}", file=sys.stderr)
         return EXIT_INVALID
     except KeyboardInterrupt:
-        print(f"usvfleet sweep: interrupted; finished runs are kept, continue with --resume --out {out}",
-              file=sys.stderr)
+        where = f" --out {out}" if out is not None else ""
+        print(f"usvfleet sweep: interrupted; finished runs are kept, continue with --resume{where}", file=sys.stderr)
         return EXIT_INTERRUPTED
     rows = result["rows"]
     print(f"{len(rows)} runs ({result['ran']} run now, {result['skipped']} resumed), {len(result['failed'])} failed, "
