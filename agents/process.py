@@ -197,7 +197,8 @@ def run_leader(fp: FleetProcess) -> int:
         out = beacon.step(t, vx, vy)
         if out is not None:
             pub_tx.put(out, attachment=STEP.pack(k))
-        pub_done.put(DONE.pack(k, 0 if out is None else 1))
+        if fp.lockstep:  # the link emulator counts transmissions per step only in lockstep
+            pub_done.put(DONE.pack(k, 0 if out is None else 1))
     fp.publish_final({"name": "leader", "messages_sent": beacon.messages_sent, "bits_sent": beacon.bits_sent,
                       "declared_keys": fp.declared_keys})
     time.sleep(0.05)

@@ -77,9 +77,11 @@ class LinkProcess:
         fp.subscribe(fp.keys.radio_tx_all, "tx")
         fp.subscribe(fp.keys.truth("tick"), "tick")
         self._queryable = fp.session.declare_queryable(fp.keys.control_net, self._on_control, complete=True)
-        # step completions tell how many transmissions each participant made at a step
-        fp.subscribe(fp.keys.cmd_all, "cmd")
-        fp.subscribe(fp.keys.done("leader"), "done")
+        if fp.lockstep:
+            # step completions tell how many transmissions each participant made at a step
+            # (paced mode needs neither them nor the sync markers: vessels act on the clock)
+            fp.subscribe(fp.keys.cmd_all, "cmd")
+            fp.subscribe(fp.keys.done("leader"), "done")
 
     def run(self) -> int:
         fp = self.fp
@@ -226,8 +228,9 @@ class LinkProcess:
             self.pub_rx[(d.dst, d.src)].put(d.payload, attachment=RX_ATT.pack(k, order))
             counts[d.dst] += 1
             self.transport["rx_published"] += 1
-        for j, c in counts.items():
-            self.pub_sync[j].put(SYNC.pack(k, c))
+        if self.fp.lockstep:
+            for j, c in counts.items():
+                self.pub_sync[j].put(SYNC.pack(k, c))
         self.next_k = k + 1
         now = time.perf_counter()
         if now - self.last_stats > 0.5:

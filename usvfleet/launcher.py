@@ -164,6 +164,11 @@ def launch(sc: S.Scenario, out: Path, *, clock: str = "lockstep", speed: float =
     run_id = run_id or _run_id(sc.name)
     keys = Keys(run_id)
     group = ProcessGroup(out / "logs", grace_s if grace_s is not None else D.get("fleet.grace_s"))
+    child_env = {} if "ZENOH_RUNTIME" in os.environ else {"ZENOH_RUNTIME": D.get("fleet.zenoh_runtime")}
+
+    def spawn(name: str, argv: list[str]) -> None:
+        group.spawn(name, argv, env=child_env)
+
     group.install_signal_handlers()
     py = sys.executable
     code = 0
@@ -192,19 +197,19 @@ def launch(sc: S.Scenario, out: Path, *, clock: str = "lockstep", speed: float =
             collector = Collector(session, keys)
             viz = _start_viz(group, py, common, viewer_args, out, sc) if "viz" in roles else None
             if "link" in roles:
-                group.spawn("link", [py, "-m", "netem.process", *common])
+                spawn("link", [py, "-m", "netem.process", *common])
             if "leader" in roles:
-                group.spawn("leader", [py, "-m", "agents.process", "--leader", *common])
+                spawn("leader", [py, "-m", "agents.process", "--leader", *common])
             for i in range(1, fp.n + 1):
                 if f"vessel-{i}" in roles:
-                    group.spawn(f"vessel-{i}", [py, "-m", "agents.process", "--vessel", str(i), *common])
+                    spawn(f"vessel-{i}", [py, "-m", "agents.process", "--vessel", str(i), *common])
             if "plant" not in roles:  # another host runs the plant: wait for our processes to finish
                 status, error = _watch_helpers(group)
                 group.shutdown()
                 collector.close()
                 return {"code": {"completed": 0, "interrupted": EXIT_INTERRUPTED}.get(status, EXIT_FAILED),
                         "summary": None, "error": error}
-            group.spawn("plant", [py, "-m", "plant.process", *common, *(["--also-wait", viz] if viz else [])])
+            spawn("plant", [py, "-m", "plant.process", *common, *(["--also-wait", viz] if viz else [])])
             status, error = _watch(group, collector, sc, progress, wall0)
             if status != "completed":  # tell the viewer before everything stops
                 with collector.lock:
