@@ -37,7 +37,6 @@ import time
 
 import numpy as np
 
-from usvfleet import defaults as D
 from usvfleet.build import build_agent, radio_links
 from usvfleet.links import make_link_model, write_fate_log
 from usvfleet.proc import CMD, DONE, RX_ATT, STEP, STOP_STEP, SYNC, TICK_HEAD, FleetProcess, add_process_args, run_main, sender_of

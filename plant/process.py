@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import queue
 import struct
 import threading
 import time
@@ -33,7 +34,7 @@ import zenoh
 from usvfleet import defaults as D
 from usvfleet.build import build_plant, edge_names
 from usvfleet.inproc import n_steps_of
-from usvfleet.proc import peak_rss_mb, CLOCK, CMD, DONE, ONBOARD, STOP_STEP, TICK_HEAD, FleetProcess, add_process_args, run_main, sender_of
+from usvfleet.proc import CLOCK, CMD, ONBOARD, STOP_STEP, TICK_HEAD, FleetProcess, add_process_args, peak_rss_mb, run_main, sender_of
 from usvfleet.record import RunRecorder, write_summary
 from usvfleet.transport import LivenessWatcher
 
@@ -70,6 +71,9 @@ class PlantProcess:
         self.start_timeout_s = start_timeout_s
         self.late_steps = 0
         self.late_commands = 0
+        self.tx_prev = 0  # vessels' radio transmissions of the previous step (informational in the tick)
+        self.pending: dict[int, dict[int, tuple[float, float, int]]] = {}  # early commands by step
+        self.latest_step = np.full(self.n, -1, dtype=np.int64)  # paced: step of each vessel's newest command
         self.status = "running"
         keys = fp.keys
         self.pub_clock = fp.publisher(keys.clock)
@@ -130,7 +134,7 @@ class PlantProcess:
               flush=True)
         wall0 = time.perf_counter()
         try:
-            completed = self._run_lockstep() if fp.lockstep else self._run_paced(wall0)
+            completed = self._run_clock(wall0)
             self.status = "completed" if completed else "stopped"
         finally:
             wall = time.perf_counter() - wall0
@@ -144,112 +148,88 @@ class PlantProcess:
             last[0] = now
             self.pub_progress.put(json.dumps({"k": k, "t_s": t, "wall_s": now - wall0, "late_steps": self.late_steps}).encode())
 
-    def _run_lockstep(self) -> bool:
-        fp = self.fp
+    def _run_clock(self, wall0: float) -> bool:
+        """Advance the plant step by step; False if stopped before the end."""
         cmds = np.zeros((self.n, 2))
-        pending: dict[int, dict[int, tuple[float, float, int]]] = {}
-        leader_done: dict[int, int] = {}
-        tx_prev = 0
-        step_timeout = D.get("fleet.step_timeout_s")
+        collect = self._collect_lockstep if self.fp.lockstep else self._collect_paced
         last = [0.0]
-        wall0 = time.perf_counter()
         for k in range(self.n_steps + 1):
             t = k * self.dt
             with self.lock:
                 truth = self.plant.positions()
                 lead = self.plant.leader_position()
-            if k == self.n_steps:
+            if k == self.n_steps:  # final state only
                 self.rec.record(k, t, truth, self.plant.psi, lead, cmds)
                 return True
-            self._publish_step(k, t, tx_prev)
-            got = pending.setdefault(k, {})
-            deadline = time.monotonic() + step_timeout
-            while len(got) < self.n:
-                if fp.stop.is_set():
-                    return False
-                try:
-                    kind, key, payload, _ = fp.inbox.get(timeout=min(1.0, max(0.01, deadline - time.monotonic())))
-                except Exception:  # queue.Empty
-                    if time.monotonic() > deadline:
-                        print(f"plant: step {k} waiting > {step_timeout:g} s for "
-                              f"vessels {sorted(set(range(1, self.n + 1)) - set(got))}",
-                              flush=True)
-                        deadline = time.monotonic() + step_timeout
-                    continue
-                self._accept(kind, key, payload, pending, leader_done)
-            tx_prev = leader_done.pop(k, 0)
-            for i, (u, r, ntx) in got.items():
-                cmds[i - 1, 0], cmds[i - 1, 1] = u, r
-                tx_prev += ntx
-            del pending[k]
+            self._publish_step(k, t, self.tx_prev)
+            if not collect(k, cmds, wall0):
+                return False
             self.rec.record(k, t, truth, self.plant.psi, lead, cmds)
             with self.lock:
                 self.plant.advance(cmds[:, 0], cmds[:, 1], self.dt)
             self._progress(k, t, wall0, last)
         return True
 
-    def _accept(self, kind: str, key: str, payload: bytes, pending, leader_done) -> None:
+    def _next_cmd(self, timeout_s: float) -> tuple[int, int, float, float, int] | None:
+        """The next vessel command from the inbox: (k, vessel, u_r, r_r, tx count), or None on timeout/noise."""
         try:
-            if kind == "cmd":
-                k, u, r, ntx = CMD.unpack(payload)
-                vid = sender_of(key)
-                if vid is None or not 1 <= vid <= self.n:
-                    raise ValueError(key)
-                pending.setdefault(k, {})[vid] = (u, r, ntx)
-            elif kind == "done":
-                k, ntx = DONE.unpack(payload)
-                leader_done[k] = ntx
-        except (struct.error, ValueError):
+            kind, key, payload, _ = self.fp.inbox.get(timeout=max(0.0, timeout_s))
+        except queue.Empty:
+            return None
+        if kind != "cmd":
+            return None
+        try:
+            k, u, r, ntx = CMD.unpack(payload)
+        except struct.error:
             self.fp.counters.malformed += 1
+            return None
+        vid = sender_of(key)
+        if vid is None or not 1 <= vid <= self.n:
+            self.fp.counters.malformed += 1
+            return None
+        return k, vid, u, r, ntx
 
-    def _run_paced(self, wall0: float) -> bool:
-        fp = self.fp
-        cmds = np.zeros((self.n, 2))
-        latest_step = np.full(self.n, -1, dtype=np.int64)
-        period = self.dt / self.speed_factor()
-        last = [0.0]
-        pending: dict[int, dict[int, tuple[float, float, int]]] = {}
-        leader_done: dict[int, int] = {}
-        for k in range(self.n_steps + 1):
-            t = k * self.dt
-            with self.lock:
-                truth = self.plant.positions()
-                lead = self.plant.leader_position()
-            if k == self.n_steps:
-                self.rec.record(k, t, truth, self.plant.psi, lead, cmds)
-                return True
-            self._publish_step(k, t, 0)
-            tick_end = wall0 + (k + 1) * period
-            while True:
-                if fp.stop.is_set():
-                    return False
-                remaining = tick_end - time.perf_counter()
-                if remaining <= 0:
-                    break
-                try:
-                    kind, key, payload, _ = fp.inbox.get(timeout=remaining)
-                except Exception:
-                    break
-                self._accept(kind, key, payload, pending, leader_done)
-                for ks in sorted(pending):
-                    for i, (u, r, _) in pending[ks].items():
-                        if ks >= latest_step[i - 1]:
-                            latest_step[i - 1] = ks
-                            cmds[i - 1, 0], cmds[i - 1, 1] = u, r
-                pending.clear()
-                leader_done.clear()
-            late = int((latest_step != k).sum())
-            if late:
-                self.late_steps += 1
-                self.late_commands += late
-            self.rec.record(k, t, truth, self.plant.psi, lead, cmds)
-            with self.lock:
-                self.plant.advance(cmds[:, 0], cmds[:, 1], self.dt)
-            self._progress(k, t, wall0, last)
+    def _collect_lockstep(self, k: int, cmds: np.ndarray, wall0: float) -> bool:
+        """Wait until every vessel's command of step ``k`` has arrived."""
+        got = self.pending.pop(k, {})
+        step_timeout = D.get("fleet.step_timeout_s")
+        deadline = time.monotonic() + step_timeout
+        while len(got) < self.n:
+            if self.fp.stop.is_set():
+                return False
+            c = self._next_cmd(min(1.0, deadline - time.monotonic()))
+            if c is None:
+                if time.monotonic() > deadline:
+                    print(f"plant: step {k} waiting > {step_timeout:g} s for vessels "
+                          f"{sorted(set(range(1, self.n + 1)) - set(got))}", flush=True)
+                    deadline = time.monotonic() + step_timeout
+                continue
+            ks, vid, u, r, ntx = c
+            (got if ks == k else self.pending.setdefault(ks, {}))[vid] = (u, r, ntx)
+        self.tx_prev = 0
+        for vid, (u, r, ntx) in got.items():
+            cmds[vid - 1, 0], cmds[vid - 1, 1] = u, r
+            self.tx_prev += ntx
         return True
 
-    def speed_factor(self) -> float:
-        return self.fp.speed
+    def _collect_paced(self, k: int, cmds: np.ndarray, wall0: float) -> bool:
+        """Take commands until step ``k``'s wall-clock end; a vessel without one for ``k`` is late."""
+        tick_end = wall0 + (k + 1) * self.dt / self.fp.speed
+        while not self.fp.stop.is_set():
+            remaining = tick_end - time.perf_counter()
+            if remaining <= 0:
+                late = int((self.latest_step != k).sum())
+                if late:
+                    self.late_steps += 1
+                    self.late_commands += late
+                return True
+            c = self._next_cmd(remaining)
+            if c is not None:
+                ks, vid, u, r, _ = c
+                if ks >= self.latest_step[vid - 1]:
+                    self.latest_step[vid - 1] = ks
+                    cmds[vid - 1, 0], cmds[vid - 1, 1] = u, r
+        return False
 
     def _finish(self, wall_s: float) -> None:
         run_dir: Path = self.fp.run_dir

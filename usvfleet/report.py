@@ -713,8 +713,8 @@ def write_report(out: Path, rows: list[dict[str, Any]] | None = None, grid_info:
              f"every directed link, headers included. *Comparable error*: the cheapest periodic-raw period (ideal "
              f"links, blocks {', '.join(baseline)}) whose median steady-state RMS error is at most the "
              f"self-triggered one" + (f" times {1 + slack:g}" if slack else "") + ".\n"
-             f"- Medians and bands are over seeds; the paper scenario's initial state is fixed, seeds change the "
-             f"random draws of the links.\n")
+             "- Medians and bands are over seeds; the paper scenario's initial state is fixed, seeds change the "
+             "random draws of the links.\n")
     if comp["table"]:
         L.append("## Strategies on ideal links\n")
         L.append("| strategy | period (s) | RMS error (m) | conv. time (s) | msg/s per vessel | info bit/s per vessel "
