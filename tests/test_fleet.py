@@ -371,3 +371,29 @@ def test_fleet_run_records_a_rerun_recording(lockstep_runs):
     assert rec.sim_time_min_s == 0.0 and rec.sim_time_max_s >= 9.5
     for entity in ("/map/earth/vessels", "/map/earth/leader", "/errors/norm", "/distances/actual", "/events"):
         assert entity in rec.entity_paths
+
+
+def test_served_fleet_run_is_joined_by_a_remote_viewer(tmp_path):
+    from usvfleet.transport import free_loopback_port
+    from viz.reader import read_recording
+    from viz.remote import RemoteCapture
+
+    port = free_loopback_port()
+    out = tmp_path / "served"
+    proc = start_run(out, "--serve", "--serve-port", str(port), duration=8.0)
+    capture = RemoteCapture(f"rerun+http://127.0.0.1:{port}/proxy", tmp_path / "remote.rrd")
+    try:
+        wait_for(lambda: clock_started(out), 90, "clock start")
+        with capture.start():
+            assert capture.wait_connected(30), "remote viewer received nothing"
+            code, _, err = finish(proc)
+            capture.wait_closed(30)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+    assert code == 0, err[-2000:]
+    assert_no_leftovers(proc.pid)
+    summary = json.loads((out / "summary.json").read_text())
+    remote = read_recording(tmp_path / "remote.rrd")
+    assert remote.trigger_events == sum(summary[str(i)]["triggers"] for i in range(1, 6))
+    assert remote.sim_time_max_s >= 7.5

@@ -261,6 +261,14 @@ def _start_viz(group: ProcessGroup, py: str, common: list[str], viewer_args, out
         return None
     if argv is None:
         return None
+    if "--serve" in argv and "--serve-port" not in argv:
+        # the launcher picks the port so that it can tell the user where to connect
+        from .transport import free_loopback_port
+
+        port = free_loopback_port()
+        argv += ["--serve-port", str(port)]
+        print(f"usvfleet: live recording served at rerun+http://127.0.0.1:{port}/proxy "
+              f"(open it with: rerun rerun+http://127.0.0.1:{port}/proxy)", file=sys.stderr, flush=True)
     group.spawn("viz", [py, "-m", "viz.process", *common, *argv])
     return "viz"
 
