@@ -20,8 +20,10 @@ vessel -> plant -> vessel). In lockstep no message can be lost or late below
 the emulator: the link waits for exactly the announced number of
 transmissions, carried by reliable Zenoh with BLOCK congestion control.
 Transport-level anomalies are counted apart (``transport`` in the final
-statistics). In paced mode the link serves step k when the plant's tick of k
-arrives, with every transmission received so far.
+statistics). In paced mode a transmission is handed to the model as it
+arrives and forwarded at once if the model delivers it by the next step (zero
+configured delay); later deliveries go out when the plant's tick of their step
+arrives. Paced mode sends no sync markers.
 
 At the end it writes ``DIR/radio.csv`` (the per-message fate log) and publishes
 its counters on ``stats/final/link``; during the run it publishes them on

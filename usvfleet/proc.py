@@ -15,14 +15,14 @@ Wire formats (little endian, ``struct``), all on keys of :class:`usvfleet.transp
 key            format                     fields
 ============== ========================== ==========================================
 clock          ``<Qd``                    step k, sim time t (s)
-truth/tick     ``<QdI`` + f64 x (2 + 3N)  k, t, radio tx count of step k-1, leader x y, x y psi per vessel
+truth/tick     ``<QdI`` + f64 x (2 + 3N)  k, t, vessels' radio tx count of step k-1 (informational), leader x y, x y psi per vessel
 onboard/<i>    ``<Qd4d``                  k, t, u, v, r, psi of vessel i
 cmd/<i>        ``<QddI``                  k, u_r, r_r, radio tx count of vessel i at step k
-done/leader    ``<QI``                    k, radio tx count of the leader at step k
+done/leader    ``<QI``                    k, radio tx count of the leader at step k (lockstep only)
 sense/<i>      reply f64 x 2 (n_i + l_i)  body-frame neighbour offsets then the leader's (m)
 radio/tx/<i>   codec bytes                index pair only; attachment ``<Q`` = step of sending
 radio/rx/<j>/<i> codec bytes              delivered payload; attachment ``<QQ`` = delivery step, order
-radio/sync/<j> ``<QI``                    k, number of messages delivered to j at step k
+radio/sync/<j> ``<QI``                    k, number of messages delivered to j at step k (lockstep only)
 stats/trigger/<i> ``<Qdii``               k, t, index x, index y (raw strategy: 0, 0)
 stats/final/<name> JSON                   a process's final figures
 ============== ========================== ==========================================
