@@ -204,13 +204,17 @@ def launch(sc: S.Scenario, out: Path, *, clock: str = "lockstep", speed: float =
                 if f"vessel-{i}" in roles:
                     spawn(f"vessel-{i}", [py, "-m", "agents.process", "--vessel", str(i), *common])
             if "plant" not in roles:  # another host runs the plant: wait for our processes to finish
-                status, error = _watch_helpers(group)
+                status, error = _watch(group, lambda: all(rc is not None for n, rc in group.returncodes().items()
+                                                          if n != "router"))
                 group.shutdown()
                 collector.close()
                 return {"code": {"completed": 0, "interrupted": EXIT_INTERRUPTED}.get(status, EXIT_FAILED),
                         "summary": None, "error": error}
             spawn("plant", [py, "-m", "plant.process", *common, *(["--also-wait", viz] if viz else [])])
-            status, error = _watch(group, collector, sc, progress, wall0)
+            bar = _Progress(collector, sc, wall0, progress)
+            status, error = _watch(group, lambda: group.returncodes().get("plant") == 0, bar.tick)
+            if status == "completed":
+                bar.final()
             if status != "completed":  # tell the viewer before everything stops
                 with collector.lock:
                     t_now = float(collector.progress.get("t_s", 0.0))
@@ -273,11 +277,8 @@ def _start_viz(group: ProcessGroup, py: str, common: list[str], viewer_args, out
     return "viz"
 
 
-def _watch(group: ProcessGroup, collector: Collector, sc: S.Scenario, progress: bool, wall0: float) -> tuple[str, str]:
-    """Wait for the plant to finish; stop at the first crash or signal."""
-    n_steps = n_steps_of(sc)
-    last_print = 0.0
-    tty = sys.stderr.isatty()
+def _watch(group: ProcessGroup, finished, on_idle=None) -> tuple[str, str]:
+    """Wait until ``finished()``; stop at the first crash or signal. Returns (status, error)."""
     while True:
         group.wait(0.2)
         if group.stop_requested:
@@ -285,28 +286,30 @@ def _watch(group: ProcessGroup, collector: Collector, sc: S.Scenario, progress: 
         failure = group.first_failure()
         if failure is not None:
             return "failed", failure.describe()
-        rc = group.returncodes().get("plant")
-        if rc == 0:
-            if progress:
-                _print_progress(collector, n_steps, sc.dt_s, wall0, tty, final=True)
+        if finished():
             return "completed", ""
+        if on_idle is not None:
+            on_idle()
+
+
+class _Progress:
+    """The live progress line: every 0.5 s on a terminal, every 5 s into a log."""
+
+    def __init__(self, collector: Collector, sc: S.Scenario, wall0: float, enabled: bool) -> None:
+        self.collector, self.n_steps, self.dt, self.wall0 = collector, n_steps_of(sc), sc.dt_s, wall0
+        self.enabled = enabled
+        self.tty = sys.stderr.isatty()
+        self.last = 0.0
+
+    def tick(self) -> None:
         now = time.perf_counter()
-        if progress and now - last_print >= (0.5 if tty else 5.0):
-            last_print = now
-            _print_progress(collector, n_steps, sc.dt_s, wall0, tty)
+        if self.enabled and now - self.last >= (0.5 if self.tty else 5.0):
+            self.last = now
+            _print_progress(self.collector, self.n_steps, self.dt, self.wall0, self.tty)
 
-
-def _watch_helpers(group: ProcessGroup) -> tuple[str, str]:
-    """Wait until every non-router child has exited (they stop at the plant's stop marker)."""
-    while True:
-        group.wait(0.2)
-        if group.stop_requested:
-            return "interrupted", "interrupted by signal"
-        failure = group.first_failure()
-        if failure is not None:
-            return "failed", failure.describe()
-        if all(rc is not None for n, rc in group.returncodes().items() if n != "router"):
-            return "completed", ""
+    def final(self) -> None:
+        if self.enabled:
+            _print_progress(self.collector, self.n_steps, self.dt, self.wall0, self.tty, final=True)
 
 
 def _print_progress(collector: Collector, n_steps: int, dt: float, wall0: float, tty: bool, final: bool = False) -> None:
