@@ -397,3 +397,29 @@ def test_served_fleet_run_is_joined_by_a_remote_viewer(tmp_path):
     remote = read_recording(tmp_path / "remote.rrd")
     assert remote.trigger_events == sum(summary[str(i)]["triggers"] for i in range(1, 6))
     assert remote.sim_time_max_s >= 7.5
+
+
+def test_frozen_vessel_is_reported_lost(tmp_path):
+    out = tmp_path / "frozen"
+    proc = start_run(out, duration=600.0)
+    frozen = None
+    try:
+        wait_for(lambda: clock_started(out), 90, "clock start")
+        for pid in children_of(proc.pid):
+            if b"--vessel\x002\x00" in Path(f"/proc/{pid}/cmdline").read_bytes():
+                frozen = pid
+        assert frozen is not None
+        os.kill(frozen, signal.SIGSTOP)  # alive as a process, silent on the network
+        code, _, err = finish(proc, 120)
+    finally:
+        if frozen is not None:
+            try:
+                os.kill(frozen, signal.SIGCONT)
+            except ProcessLookupError:
+                pass
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+    assert code == 1
+    assert "vessel-2" in err and "lost" in err
+    assert_no_leftovers(proc.pid)
+    assert json.loads((out / "summary.json").read_text())["status"] == "failed"

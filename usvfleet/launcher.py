@@ -34,9 +34,12 @@ from .inproc import n_steps_of
 from .record import RunRecorder, write_summary
 from .router import wait_ready_file
 from .supervisor import ProcessGroup
-from .transport import EndpointError, Keys, client_config, open_session, validate_endpoint
+from .transport import EndpointError, Keys, LivenessWatcher, client_config, open_session, validate_endpoint
 
 EXIT_FAILED = 1
+# a participant whose liveliness token stays away this long (beyond the 1 s lease) is lost;
+# shorter gaps are tolerated because this VM pauses now and then
+LOST_GRACE_S = 3.0
 EXIT_INVALID = 2
 EXIT_INTERRUPTED = 130
 
@@ -212,7 +215,25 @@ def launch(sc: S.Scenario, out: Path, *, clock: str = "lockstep", speed: float =
                         "summary": None, "error": error}
             spawn("plant", [py, "-m", "plant.process", *common, *(["--also-wait", viz] if viz else [])])
             bar = _Progress(collector, sc, wall0, progress)
-            status, error = _watch(group, lambda: group.returncodes().get("plant") == 0, bar.tick)
+            with LivenessWatcher(session, keys.alive_prefix) as alive:
+                participants = {"link", "leader"} | {f"vessel-{i}" for i in range(1, fp.n + 1)}
+
+                gone_since: dict[str, float] = {}
+
+                def lost() -> str | None:
+                    # only while the plant runs: after its stop marker everyone leaves
+                    if group.returncodes().get("plant") is not None:
+                        return None
+                    now = time.monotonic()
+                    present = alive.alive()
+                    for n in set(alive.disappeared()) & participants:
+                        if n in present:
+                            gone_since.pop(n, None)  # came back (a pause shorter than the grace)
+                        elif now - gone_since.setdefault(n, now) >= LOST_GRACE_S:
+                            return n
+                    return None
+
+                status, error = _watch(group, lambda: group.returncodes().get("plant") == 0, bar.tick, lost)
             if status == "completed":
                 bar.final()
             if status != "completed":  # tell the viewer before everything stops
@@ -277,8 +298,8 @@ def _start_viz(group: ProcessGroup, py: str, common: list[str], viewer_args, out
     return "viz"
 
 
-def _watch(group: ProcessGroup, finished, on_idle=None) -> tuple[str, str]:
-    """Wait until ``finished()``; stop at the first crash or signal. Returns (status, error)."""
+def _watch(group: ProcessGroup, finished, on_idle=None, lost=None) -> tuple[str, str]:
+    """Wait until ``finished()``; stop at the first crash, lost participant or signal. Returns (status, error)."""
     while True:
         group.wait(0.2)
         if group.stop_requested:
@@ -288,6 +309,10 @@ def _watch(group: ProcessGroup, finished, on_idle=None) -> tuple[str, str]:
             return "failed", failure.describe()
         if finished():
             return "completed", ""
+        gone = lost() if lost is not None else None
+        if gone:
+            return "failed", (f"process '{gone}' lost: its liveliness token disappeared while its process is still "
+                              "there (frozen, or cut off from the router) ")
         if on_idle is not None:
             on_idle()
 
