@@ -210,8 +210,16 @@ def write_run_figures(out: Path, sc: S.Scenario) -> None:
 
 def print_summary(summary: dict[str, Any], out: Path) -> None:
     ids = summary["vessel_ids"]
-    print(f"{summary['runtime']} run of {summary['scenario']!r}: {summary['duration_s']:g} s simulated "
-          f"in {summary['wall_s']:.2f} s wall ({summary['duration_s'] / max(summary['wall_s'], 1e-9):.1f}x real time)")
+    line = (f"{summary['runtime']} run of {summary['scenario']!r}: {summary['duration_s']:g} s simulated "
+            f"in {summary['wall_s']:.2f} s wall")
+    plant_wall = summary.get("plant_wall_s")
+    if plant_wall:  # fleet: the clock phase apart from process start-up and shutdown
+        line += (f" ({summary['duration_s'] / plant_wall:.1f}x real time while the clock ran"
+                 f"{', ' + str(summary['late_steps']) + ' late steps' if summary.get('clock') == 'paced' else ''}; "
+                 f"{summary['wall_s'] - plant_wall:.1f} s start-up and shutdown)")
+    else:
+        line += f" ({summary['duration_s'] / max(summary['wall_s'], 1e-9):.1f}x real time)"
+    print(line)
     print(f"{'vessel':>6} {'triggers':>8} {'min IET s':>9} {'final err m':>11} {'max err>20s m':>13} {'bits':>7}")
     for i in ids:
         v = summary[str(i)]
