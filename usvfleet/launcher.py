@@ -39,7 +39,7 @@ from .transport import EndpointError, Keys, LivenessWatcher, client_config, open
 EXIT_FAILED = 1
 # a participant whose liveliness token stays away this long (beyond the 1 s lease) is lost;
 # shorter gaps are tolerated because this VM pauses now and then
-LOST_GRACE_S = 3.0
+LOST_GRACE_S = 10.0
 EXIT_INVALID = 2
 EXIT_INTERRUPTED = 130
 
