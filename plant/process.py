@@ -39,6 +39,9 @@ from usvfleet.record import RunRecorder, write_summary
 from usvfleet.transport import LivenessWatcher
 
 
+_MIN_QUEUE_WAIT_S = 0.002
+
+
 def participants(n: int) -> set[str]:
     """Names whose liveliness the plant waits for before the first tick."""
     return {"link", "leader"} | {f"vessel-{i}" for i in range(1, n + 1)}
@@ -173,7 +176,14 @@ class PlantProcess:
     def _next_cmd(self, timeout_s: float) -> tuple[int, int, float, float, int] | None:
         """The next vessel command from the inbox: (k, vessel, u_r, r_r, tx count), or None on timeout/noise."""
         try:
-            kind, key, payload, _ = self.fp.inbox.get(timeout=max(0.0, timeout_s))
+            if timeout_s < _MIN_QUEUE_WAIT_S:
+                # a blocking get with a sub-millisecond timeout once never returned here
+                # (main thread parked in an untimed futex wait): sleep, then poll
+                if timeout_s > 0:
+                    time.sleep(timeout_s)
+                kind, key, payload, _ = self.fp.inbox.get_nowait()
+            else:
+                kind, key, payload, _ = self.fp.inbox.get(timeout=timeout_s)
         except queue.Empty:
             return None
         if kind != "cmd":

@@ -51,11 +51,24 @@ def start_run(out: Path, *extra: str, duration: float = 10.0) -> subprocess.Pope
                             env={**os.environ, "CI": "true"})
 
 
+def kill_tree(proc: subprocess.Popen) -> None:
+    """SIGKILL a launcher and every process it started (they live in their own groups)."""
+    for pid in children_of(proc.pid):
+        try:
+            os.killpg(os.getpgid(pid), signal.SIGKILL)
+        except OSError:
+            pass
+    try:
+        os.killpg(proc.pid, signal.SIGKILL)
+    except OSError:
+        pass
+
+
 def finish(proc: subprocess.Popen, timeout_s: float = RUN_TIMEOUT_S) -> tuple[int, str, str]:
     try:
         out, err = proc.communicate(timeout=timeout_s)
     except subprocess.TimeoutExpired:
-        os.killpg(proc.pid, signal.SIGKILL)
+        kill_tree(proc)
         out, err = proc.communicate()
         raise AssertionError(f"run did not finish in {timeout_s} s:\n{err.decode()[-3000:]}") from None
     return proc.returncode, out.decode(), err.decode()
@@ -172,7 +185,7 @@ def test_kill_one_agent_mid_run(tmp_path):
         code, _, err = finish(proc, 120)
     finally:
         if proc.poll() is None:
-            os.killpg(proc.pid, signal.SIGKILL)
+            kill_tree(proc)
     assert code == 1
     assert "vessel-3" in err and "SIGKILL" in err
     assert_no_leftovers(proc.pid)
@@ -193,7 +206,7 @@ def test_sigint_stops_cleanly_and_keeps_results(tmp_path):
         code, _, err = finish(proc, 120)
     finally:
         if proc.poll() is None:
-            os.killpg(proc.pid, signal.SIGKILL)
+            kill_tree(proc)
     assert code == 130, err[-2000:]
     assert_no_leftovers(proc.pid)
     summary = json.loads((out / "summary.json").read_text())
@@ -230,7 +243,7 @@ def test_malformed_radio_payload_is_counted_and_dropped(tmp_path):
         code, _, err = finish(proc)
     finally:
         if proc.poll() is None:
-            os.killpg(proc.pid, signal.SIGKILL)
+            kill_tree(proc)
     assert code == 0, err[-2000:]
     assert_no_leftovers(proc.pid)
     summary = json.loads((out / "summary.json").read_text())
@@ -349,7 +362,7 @@ def test_net_set_changes_links_of_a_running_fleet(tmp_path):
         code, _, err = finish(proc, 120)
     finally:
         if proc.poll() is None:
-            os.killpg(proc.pid, signal.SIGKILL)
+            kill_tree(proc)
     assert code == 130
     assert_no_leftovers(proc.pid)
     summary = json.loads((out / "summary.json").read_text())
@@ -390,7 +403,7 @@ def test_served_fleet_run_is_joined_by_a_remote_viewer(tmp_path):
             capture.wait_closed(30)
     finally:
         if proc.poll() is None:
-            os.killpg(proc.pid, signal.SIGKILL)
+            kill_tree(proc)
     assert code == 0, err[-2000:]
     assert_no_leftovers(proc.pid)
     summary = json.loads((out / "summary.json").read_text())
@@ -418,7 +431,7 @@ def test_frozen_vessel_is_reported_lost(tmp_path):
             except ProcessLookupError:
                 pass
         if proc.poll() is None:
-            os.killpg(proc.pid, signal.SIGKILL)
+            kill_tree(proc)
     assert code == 1
     assert "vessel-2" in err and "lost" in err
     assert_no_leftovers(proc.pid)

@@ -40,6 +40,8 @@ EXIT_FAILED = 1
 # a participant whose liveliness token stays away this long (beyond the 1 s lease) is lost;
 # shorter gaps are tolerated because this VM pauses now and then
 LOST_GRACE_S = 10.0
+# the plant reports progress every 0.25 s of wall time; this long without one is a stalled run
+STALL_S = 60.0
 EXIT_INVALID = 2
 EXIT_INTERRUPTED = 130
 
@@ -51,6 +53,7 @@ class Collector:
         self.lock = threading.Lock()
         self.finals: dict[str, dict[str, Any]] = {}
         self.progress: dict[str, Any] = {}
+        self.progress_at: float | None = None  # monotonic time of the last progress message
         self.link: dict[str, Any] = {}
         self.triggers = 0
         self._subs = [
@@ -76,6 +79,8 @@ class Collector:
                 return
             with self.lock:
                 setattr(self, attr, data)
+                if attr == "progress":
+                    self.progress_at = time.monotonic()
 
         return cb
 
@@ -225,6 +230,10 @@ def launch(sc: S.Scenario, out: Path, *, clock: str = "lockstep", speed: float =
                     if group.returncodes().get("plant") is not None:
                         return None
                     now = time.monotonic()
+                    with collector.lock:
+                        last = collector.progress_at
+                    if last is not None and now - last > STALL_S:
+                        return "plant"  # the clock stopped moving
                     present = alive.alive()
                     for n in set(alive.disappeared()) & participants:
                         if n in present:
@@ -311,8 +320,8 @@ def _watch(group: ProcessGroup, finished, on_idle=None, lost=None) -> tuple[str,
             return "completed", ""
         gone = lost() if lost is not None else None
         if gone:
-            return "failed", (f"process '{gone}' lost: its liveliness token disappeared while its process is still "
-                              "there (frozen, or cut off from the router) ")
+            return "failed", (f"process '{gone}' lost: no liveliness token or no progress while its process is "
+                              "still there (frozen, stalled, or cut off from the router)")
         if on_idle is not None:
             on_idle()
 
