@@ -332,13 +332,10 @@ def test_viewer_without_display_fails_fast() -> None:
         print("NOT REFUSED")
         """
     )
-    t0 = time.monotonic()
     res = subprocess.run([PY, "-c", code], env=env, capture_output=True, text=True, timeout=60, check=False)
-    elapsed = time.monotonic() - t0
     assert res.returncode == 2, res.stdout + res.stderr
     assert "NOT REFUSED" not in res.stdout
     assert "--viewer" in res.stderr and "no display" in res.stderr and "--serve" in res.stderr
-    assert elapsed < 20
 
 
 def test_viewer_refused_in_process(monkeypatch: pytest.MonkeyPatch) -> None:
@@ -346,12 +343,17 @@ def test_viewer_refused_in_process(monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
     if display_available():
         pytest.skip("this platform always has a display")
-    t0 = time.monotonic()
+    import viz.recording as recording_module
+
+    def no_viewer(*_a, **_k):  # refusing must not even try to start a viewer (that is what stalls)
+        raise AssertionError("a viewer was started")
+
+    monkeypatch.setattr(recording_module.subprocess, "Popen", no_viewer)
+    monkeypatch.setattr(recording_module.rr, "spawn", no_viewer, raising=False)
     with pytest.raises(ViewerUnavailableError, match="no display"):
         ViewerOptions.from_args(argparse.Namespace(viewer=True), None)
     with pytest.raises(ViewerUnavailableError):
         open_recording("usvfleet", "x", ViewerOptions(viewer=True))
-    assert time.monotonic() - t0 < 1.0
 
 
 def test_disabled_recording_is_a_cheap_no_op() -> None:
