@@ -99,14 +99,14 @@ def phi_correct(a: float, b: float, c: float, omega: float) -> float:
     if a == 0.0:
         if c == 0.0:
             return math.inf
-        return math.log(b / abs(c)) / omega
+        return (math.log(b) - math.log(abs(c))) / omega  # b / |c| may overflow for subnormal c
     ap = abs(a)
     cp = c if a > 0 else -c
     log_r = math.log(omega * b) - math.log(ap)  # ln(omega b / |a|) without overflow for tiny |a|
     drift = omega * cp / ap
     if not math.isfinite(drift) or not math.isfinite(log_r):
         # |a| so small that the drift term is beyond double range: the a -> 0 limit
-        return math.inf if c == 0.0 else math.log(b / abs(c)) / omega
+        return math.inf if c == 0.0 else (math.log(b) - math.log(abs(c))) / omega
     big_l = log_r + drift
     # lower crossing: error shrinking, band shrinking faster (algorithm.md §3)
     if cp < 0.0 and log_r > 0.0 and cp <= -(ap / omega) * (1.0 + log_r):

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import sys
 import textwrap
 import time
@@ -9,9 +10,15 @@ from collections.abc import Iterable, Iterator
 from pathlib import Path
 
 import pytest
+from hypothesis import settings
 
 from usvfleet.router import wait_ready_file, wait_router
 from usvfleet.supervisor import ProcessGroup, pid_alive
+
+# CI draws the same examples every run (reproducible); locally hypothesis explores anew
+settings.register_profile("ci", derandomize=True, deadline=None, print_blob=True)
+if os.environ.get("CI"):
+    settings.load_profile("ci")
 
 
 def assert_gone(pids: Iterable[int], timeout_s: float = 5.0) -> None:

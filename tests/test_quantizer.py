@@ -51,7 +51,7 @@ def test_index_range_and_error_bound(m, levels, v0):
     assert -p0 <= s <= p0
     if abs(m) <= v0:  # inside the range the error is at most half a step
         assert abs(dequantize(s, v0, levels) - m) <= v0 / levels * (1 + 1e-12)
-    assert quantize_index(-m, v0, levels) == -s or abs(m) == v0 / levels * (2 * abs(s) + 1)
+    assert quantize_index(-m, v0, levels) == -s  # Q[-m] = -Q[m] (third case of eq. 4)
 
 
 def test_codec_sizes():

@@ -99,6 +99,10 @@ finite = st.floats(allow_nan=False, allow_infinity=False)
 )
 def test_phi_matches_brute_force(a, b, cf, omega):
     c = cf * b  # covers |c| >= b and every sign combination
+    # subnormal inputs: the brute force itself loses its digits there (the log-domain
+    # formula does not; see test_tiny_slope_no_overflow)
+    assume(a == 0.0 or abs(a) > 1e-300)
+    assume(c == 0.0 or abs(c) > 1e-300)
     r = omega * b / abs(a) if a else math.inf
     if a and abs(c) < b:
         big_l = math.log(r) + omega * c * math.copysign(1.0, a) / abs(a)
@@ -109,10 +113,15 @@ def test_phi_matches_brute_force(a, b, cf, omega):
         assert math.isinf(got)
         return
     assert got == pytest.approx(want, rel=1e-6, abs=1e-9)
+    if abs(c) >= b:
+        # at or beyond the band: trigger now by definition (algorithm.md §3); on the
+        # edge |c| = b the drift may still turn back inside, so nothing more to check
+        assert got == 0.0
+        return
     # definition: satisfied strictly before phi, violated just after
     for frac in (0.0, 0.25, 0.5, 0.9, 0.999):
         tau = got * frac
-        assert abs(c + a * tau) <= b * math.exp(-omega * tau) * (1 + 1e-9) + 1e-12 or got == 0.0
+        assert abs(c + a * tau) <= b * math.exp(-omega * tau) * (1 + 1e-9) + 1e-12
     assert violated(a, b, c, omega, got * (1 + 1e-6) + 1e-9)
 
 

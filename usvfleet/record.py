@@ -85,10 +85,12 @@ class RunRecorder:
                 "triggers": len(tt),
                 "trigger_times_s": [float(x) for x in tt],
                 "min_inter_event_s": float(iet.min()) if iet.size else None,
-                "final_error_m": float(err[-1, i - 1]),
+                "final_error_m": float(err[-1, i - 1]) if k else None,  # k = 0: stopped before the first step
                 "max_error_after_20s_m": float(err[late, i - 1].max()) if late.any() else None,
             }
-        out["neighbor_distance_final_m"] = {f"{i}-{j}": float(dist[-1, e]) for e, (i, j) in enumerate(self.edges)}
+        out["neighbor_distance_final_m"] = (
+            {f"{i}-{j}": float(dist[-1, e]) for e, (i, j) in enumerate(self.edges)} if k else {}
+        )
         out["neighbor_distance_band_after_20s_m"] = (
             [float(dist[late].min()), float(dist[late].max())] if late.any() and dist.size else None
         )
