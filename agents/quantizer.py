@@ -73,8 +73,20 @@ def index_bits(levels: int) -> int:
     return max(1, (levels - 1).bit_length())
 
 
+class _Validating:
+    """``is_valid`` for any codec whose ``decode`` raises :class:`CodecError`."""
+
+    def is_valid(self, payload: bytes) -> bool:
+        """True if ``payload`` decodes (used by the link emulator to classify corruption)."""
+        try:
+            self.decode(payload)  # type: ignore[attr-defined]
+        except CodecError:
+            return False
+        return True
+
+
 @dataclass(frozen=True)
-class IndexCodec:
+class IndexCodec(_Validating):
     """Bit-packed pair of quantizer indices (x then y, most significant first).
 
     Each index s is sent as the unsigned integer s + P0 in ``index_bits(P)`` bits;
@@ -129,20 +141,13 @@ class IndexCodec:
             raise CodecError(f"index word ({ux}, {uy}) outside [0, {self.levels - 1}]")
         return ux - self.p0, uy - self.p0
 
-    def is_valid(self, payload: bytes) -> bool:
-        """True if ``payload`` decodes (used by the link emulator to classify corruption)."""
-        try:
-            self.decode(payload)
-        except CodecError:
-            return False
-        return True
 
 
 _RAW = struct.Struct("<dd")
 
 
 @dataclass(frozen=True)
-class RawCodec:
+class RawCodec(_Validating):
     """Two little-endian float64 velocity components (128 bits): the naive baseline."""
 
     info_bits: int = 128
@@ -159,9 +164,3 @@ class RawCodec:
             raise CodecError("raw payload is not finite")
         return vx, vy
 
-    def is_valid(self, payload: bytes) -> bool:
-        try:
-            self.decode(payload)
-        except CodecError:
-            return False
-        return True
