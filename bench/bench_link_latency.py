@@ -52,7 +52,7 @@ def main() -> None:
         run = Path(d)
         (run / "scenario.toml").write_text(sc.to_toml())
         group.spawn("router", [sys.executable, "-m", "usvfleet.fleet.router", "--listen", "tcp/127.0.0.1:0",
-                               "--ready-file", str(run / "ready.json")])
+                               "--ready-file", str(run / "ready.json"), "--no-access-control"])
         ep = str(wait_ready_file(run / "ready.json", 30)["endpoint"])
         group.spawn("link", [sys.executable, "-m", "usvfleet.fleet.nodes.link", "--run-dir", str(run), "--router", ep,
                              "--run-id", "latency-bench", "--clock", "paced"])

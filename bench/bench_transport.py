@@ -105,7 +105,7 @@ def measure(round_trips: int = 3000, warmup: int = 300, overrides: dict | None =
     with tempfile.TemporaryDirectory() as d:
         ready = Path(d) / "ready.json"
         router = subprocess.Popen([sys.executable, "-m", "usvfleet.fleet.router", "--listen", "tcp/127.0.0.1:0",
-                                   "--ready-file", str(ready)], env=env, stdout=subprocess.DEVNULL)
+                                   "--ready-file", str(ready), "--no-access-control"], env=env, stdout=subprocess.DEVNULL)
         procs = []
         try:
             endpoint = str(wait_ready_file(ready, 30.0)["endpoint"])
