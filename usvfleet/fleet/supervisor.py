@@ -28,6 +28,7 @@ import ctypes.util
 import json
 import logging
 import os
+import select
 import signal
 import subprocess
 import threading
@@ -272,8 +273,6 @@ class _Spawner:
 
     def read_reports(self, timeout_s: float) -> list[dict]:
         """Read what the spawner reported (waiting up to ``timeout_s`` for something)."""
-        import select
-
         with self._lock:
             fd = self.popen.stdout.fileno()
             try:
@@ -785,6 +784,31 @@ def exit_with_parent(signum: int = signal.SIGTERM) -> bool:
     return True
 
 
+def _wait_for_exit(pid: int, poll_s: float) -> None:
+    """Block until process ``pid`` has exited (or is a zombie).
+
+    A pidfd becomes readable when the process terminates, so the waiting thread
+    sleeps in the kernel instead of polling ``/proc`` (every fleet process runs
+    one such thread: polling cost CPU and GIL hand-offs on the clock's path).
+    Where pidfds are missing (old kernels, other systems) it polls every ``poll_s``.
+    """
+    try:
+        fd = os.pidfd_open(pid)
+    except (AttributeError, OSError):
+        fd = None
+    if fd is not None:
+        try:
+            while pid_alive(pid):
+                select.select([fd], [], [], None)
+            return
+        except OSError:
+            pass
+        finally:
+            os.close(fd)
+    while pid_alive(pid):
+        time.sleep(poll_s)
+
+
 def watch_parent(signum: int = signal.SIGTERM, *, exit_after_s: float | None = None,
                  poll_s: float | None = None) -> bool:
     """Make this process stop by itself when the supervisor that started it dies, by any signal.
@@ -822,8 +846,7 @@ def watch_parent(signum: int = signal.SIGTERM, *, exit_after_s: float | None = N
 
     def _watch() -> None:
         # the launcher's pid, not getppid(): a child forked from the spawner has the spawner as parent
-        while pid_alive(parent):
-            time.sleep(period_s)
+        _wait_for_exit(parent, period_s)
         with contextlib.suppress(OSError):
             os.kill(os.getpid(), signum)
         time.sleep(grace_s)

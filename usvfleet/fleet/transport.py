@@ -668,7 +668,7 @@ class Keys:
                 "query": [self.sense(v)],
             }
         elif name == "viz":
-            table = {"subscribe": [self.truth("tick"), self.stats("trigger/*"), self.stats("link"), self.events]}
+            table = {"subscribe": [self.truth("frame"), self.stats("trigger/*"), self.stats("link"), self.events]}
         elif name == "launcher":
             # serves the scenario to the launchers of other hosts (--fetch-scenario) and fetches it there
             table = {"publish": [self.events], "subscribe": [self.stats()], "watch": [self._k("alive", "**")],

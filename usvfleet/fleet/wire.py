@@ -3,7 +3,8 @@
 One lockstep step k costs 2N + 4 deliveries plus the radio transmissions that
 exist (N vessels; ``bench/bench_limit.py`` counts them on a running fleet)::
 
-    plant --truth/tick--> link, viz          truth + on-board data of step k, radio tx count of step k-1
+    plant --truth/tick--> link               truth + on-board data of step k, radio tx count of step k-1
+    plant --truth/frame-> viz                the same, every viz.scalar_period_s of simulation time only
     link  --step/<i>----> vessel i           its on-board data + every radio delivery of step k
     link  --step/0------> leader             the clock
     vessel i / leader --radio/tx/<i>--> link (only when it transmits, before its command)
@@ -23,6 +24,8 @@ key                format                       fields
 ================== ============================ ==========================================
 truth/tick         ``<QdI`` + f64 x (2 + 6N)    k, t, radio tx count of step k-1 (vessels and leader),
                                                 leader x y, x y psi per vessel, u v r per vessel
+truth/frame        as truth/tick                the viewer's copy, at the steps where
+                                                ``t >= previous frame + viz.scalar_period_s``
 step/<i>, i >= 1   ``<Qd4dH`` + deliveries      k, t, u, v, r, psi of vessel i, number of deliveries m;
                                                 then m times ``<HH`` sender, length + payload bytes,
                                                 in the step's delivery order
@@ -37,7 +40,7 @@ stats/clock        JSON                         ``{"phase": "start" | "stop", "s
 stats/final/<name> JSON                         a process's final figures
 ================== ============================ ==========================================
 
-``k = STOP_STEP`` on truth/tick (header only, with the last step's tx count) and on step/<i>
+``k = STOP_STEP`` on truth/tick and truth/frame (header only, with the last step's tx count) and on step/<i>
 tells every process that the run is over.
 In paced mode the same messages flow; the plant does not wait for commands
 (a missing one is late) and the link serves each tick as it comes with the

@@ -87,6 +87,13 @@ class PlantProcess:
         self.checkpoint = Periodic()
         keys = fp.keys
         self.pub_tick = fp.publisher(keys.truth("tick"))
+        # the viewer's copy of truth, only at the instants its plots sample (viz.scalar_period_s of
+        # simulation time): one delivery every few steps instead of one per step. Published even
+        # without a local viz process (it may run on another host: --only); that costs one put per
+        # few steps
+        self.pub_frame = fp.publisher(keys.truth("frame"))
+        self.frame_period_s = float(D.get("viz.scalar_period_s"))
+        self.next_frame_t = 0.0
         self.pub_clock_phase = fp.publisher(keys.stats("clock"))
         self.pub_progress = fp.publisher(keys.stats("progress"))
         self._queryables = [
@@ -110,10 +117,18 @@ class PlantProcess:
     # ------------------------------------------------------------ publishing
     def _publish_step(self, k: int, t: float, tx_prev: int) -> None:
         p = self.plant
-        self.pub_tick.put(pack_tick(k, t, tx_prev, p.leader_position(), p.x, p.y, p.psi, p.u, p.v, p.r))
+        tick = pack_tick(k, t, tx_prev, p.leader_position(), p.x, p.y, p.psi, p.u, p.v, p.r)
+        self.pub_tick.put(tick)
+        # same rule as the logger's own decimation (viz.logger.FleetLogger.state_due), so the
+        # recording of a fleet run holds the frames an in-process run would log
+        if t >= self.next_frame_t - 1e-9:
+            self.next_frame_t = t + self.frame_period_s
+            self.pub_frame.put(tick)
 
     def _publish_stop(self) -> None:
-        self.pub_tick.put(pack_stop_tick(self.plant.t_s, self.tx_prev))
+        stop = pack_stop_tick(self.plant.t_s, self.tx_prev)
+        self.pub_tick.put(stop)
+        self.pub_frame.put(stop)
 
     # ------------------------------------------------------------ run
     def run(self) -> int:

@@ -2,7 +2,8 @@
 
 ``python -m usvfleet.fleet.nodes.viz --run-dir DIR --router EP --run-id ID [viewer flags]``
 
-It subscribes to ground truth (``truth/tick``), trigger events
+It subscribes to the plant's decimated copy of ground truth (``truth/frame``:
+the tick's format, at ``viz.scalar_period_s`` of simulation time), trigger events
 (``stats/trigger/*``), link statistics (``stats/link``) and run events
 (``events``). It is not a participant of the clock: the plant never waits for
 it. Zenoh callbacks only queue samples; the main loop drains the queue and, when
@@ -52,7 +53,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         options = ViewerOptions.from_args(args, default_rrd=fp.run_dir / "recording.rrd")
         viz = RunViz(fp.scenario, options, run_name=fp.run_dir.name, fp=fp.params)
-        fp.subscribe(fp.keys.truth("tick"), "tick")
+        fp.subscribe(fp.keys.truth("frame"), "tick")
         fp.subscribe(fp.keys.stats("trigger/*"), "trigger")
         fp.subscribe(fp.keys.stats("link"), "link")
         fp.subscribe(fp.keys.events, "event")
