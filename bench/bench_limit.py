@@ -103,13 +103,38 @@ def main(argv: list[str] | None = None) -> int:
           f"  (target >= 0.9);  fleet / in-process = {without['realtime_factor'] * inproc_wall / args.duration:.3f}")
 
     if args.paced:
+        for dt in (0.01, 0.02):
+            print(f"  plain sleep loop at {dt * 1e3:.0f} ms (this machine's floor): "
+                  f"{100 * sleep_loop_late_fraction(dt, 20.0):.1f} % of the ticks late")
         for n, dt in ((20, 0.01), (50, 0.02), (50, 0.01)):
             sc = generate("line", n, duration_s=20.0, dt_s=dt)
             s = fleet(sc, viz=False, clock="paced")
+            f = s["processes"]["fleet"]
             print(f"  paced {n} vessels dt {dt * 1e3:.0f} ms: late steps {s['late_steps']}/{s['steps']} "
-                  f"({100 * s['late_steps'] / max(s['steps'], 1):.1f} %), achieved {s['realtime_factor']:.2f}x, "
-                  f"CPU/step {s['processes']['fleet']['cpu_clock_per_step_ms']:.2f} ms")
+                  f"({100 * s['late_steps'] / max(s['steps'], 1):.1f} %), late commands "
+                  f"{100 * (s.get('late_commands') or 0) / max(s['steps'] * n, 1):.2f} %, achieved "
+                  f"{s['realtime_factor']:.2f}x, CPU/step {f['cpu_clock_per_step_ms']:.2f} ms "
+                  f"({f['cpu_clock_per_step_ms'] / (2e3 * dt):.0%} of the 2 cores)")
     return 0
+
+
+def sleep_loop_late_fraction(period_s: float, duration_s: float) -> float:
+    """Share of the ticks of a plain ``time.sleep`` loop that wake up after the next tick was due.
+
+    The best a paced process can do on this machine (the VM pauses its virtual
+    CPUs now and then); a paced fleet's late steps are read against it.
+    """
+    n = round(duration_s / period_s)
+    t0 = time.perf_counter()
+    late = 0
+    for k in range(1, n + 1):
+        due = t0 + k * period_s
+        now = time.perf_counter()
+        if now < due:
+            time.sleep(due - now)
+        if time.perf_counter() > due + period_s:
+            late += 1
+    return late / n
 
 
 if __name__ == "__main__":

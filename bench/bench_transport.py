@@ -46,7 +46,15 @@ def role_main(role: str, router: str, n: int, warmup: int) -> None:
 
     from usvfleet.fleet.transport import Inbox, client_config, publisher
 
-    with zenoh.open(client_config(router)) as session:
+    if router.startswith("peer:"):  # peer to peer: pong listens, ping connects to it, no router at all
+        config = client_config(router[len("peer:"):])
+        config.insert_json5("mode", '"peer"')
+        if role == "pong":
+            config.insert_json5("connect/endpoints", "[]")
+            config.insert_json5("listen/endpoints", json.dumps([router[len("peer:"):]]))
+    else:
+        config = client_config(router)
+    with zenoh.open(config) as session:
         inbox = Inbox(session)
         mine, other = ("ping", "pong") if role == "ping" else ("pong", "ping")
         inbox.subscribe(f"bench/{mine}", "msg")
@@ -95,7 +103,8 @@ def measure(round_trips: int = 3000, warmup: int = 300, overrides: dict | None =
     overrides : dict, optional
         Defaults-registry overrides for every process (``{"fleet.receive": "thread"}``).
     peer : bool
-        Peer to peer: the two ends connect directly (the router only introduces them).
+        Peer to peer: the two ends are Zenoh peers connected directly, no router
+        (the router is started but carries nothing; its share shows ~0).
     """
     from usvfleet.config import defaults as D
     from usvfleet.fleet.router import wait_ready_file
@@ -110,8 +119,9 @@ def measure(round_trips: int = 3000, warmup: int = 300, overrides: dict | None =
         try:
             endpoint = str(wait_ready_file(ready, 30.0)["endpoint"])
             argv = [sys.executable, __file__, "--role"]
-            tail = ["--router", endpoint, "--n", str(round_trips), "--warmup", str(warmup)]
-            penv = {**env, "USVFLEET_BENCH_PEER": "1"} if peer else env
+            target = f"peer:tcp/127.0.0.1:{_free_port()}" if peer else endpoint
+            tail = ["--router", target, "--n", str(round_trips), "--warmup", str(warmup)]
+            penv = env
             pong = subprocess.Popen([*argv, "pong", *tail], env=penv, stdout=subprocess.PIPE, text=True)
             procs.append(pong)
             assert pong.stdout.readline().strip() == "READY"
@@ -137,6 +147,14 @@ def measure(round_trips: int = 3000, warmup: int = 300, overrides: dict | None =
             "router_share": (r1 - r0) / cpu if cpu > 0 else 0.0}
 
 
+def _free_port() -> int:
+    import socket
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
 VARIANTS = {
     "defaults": {},
     "zenoh defaults": {"fleet.zenoh_lowlatency": False, "fleet.zenoh_qos": True, "fleet.receive": "thread"},
@@ -146,6 +164,10 @@ VARIANTS = {
     "low-latency off, qos on": {"fleet.zenoh_lowlatency": False, "fleet.zenoh_qos": True},
     "batching off": {"fleet.zenoh_batching": False},
 }
+#: not an option of the fleet: Zenoh 1.10 peers meshed through a router's gossip hung at start-up in
+#: 2 of 8 fleet runs (a session never saw another's liveliness, or a declaration blocked), see the
+#: README's Benchmarks section; measured here for the distance to the limit
+PEER = "peer to peer"
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -160,10 +182,10 @@ def main(argv: list[str] | None = None) -> int:
     if args.role:
         role_main(args.role, args.router, args.n, args.warmup)
         return 0
-    names = list(VARIANTS) if args.all else ["defaults"]
+    names = [*VARIANTS, PEER] if args.all else ["defaults"]
     print(f"ping-pong of {len(PAYLOAD)}-byte messages, {args.round_trips} round trips, through the run's router")
     for name in names:
-        r = measure(args.round_trips, overrides=VARIANTS[name])
+        r = measure(args.round_trips, overrides=VARIANTS.get(name, {}), peer=name == PEER)
         print(f"  {name:<18} CPU per message {r['cpu_per_msg_s'] * 1e3:6.3f} ms  (router {r['router_share']:4.0%})  "
               f"round trip median {r['rtt_median_s'] * 1e6:6.0f} us", flush=True)
     return 0

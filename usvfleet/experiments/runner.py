@@ -16,6 +16,7 @@ import traceback
 from pathlib import Path
 from typing import Any
 
+from usvfleet.config import defaults as D
 from usvfleet.config import scenario as S
 from usvfleet.errors import RunError
 from usvfleet.experiments.grid import RunSpec, effective_parameters
@@ -35,7 +36,9 @@ def run_task(spec: RunSpec, runs_dir: Path, runtime: str, tolerance_m: float) ->
     """The picklable task of one run for :func:`execute_run`."""
     return {"run_id": spec.run_id, "block": spec.block, "params": spec.params, "seed": spec.seed,
             "scenario": spec.scenario, "keep": sorted(spec.keep), "run_dir": str(runs_dir / spec.run_id),
-            "runtime": runtime, "tolerance_m": tolerance_m}
+            "runtime": runtime, "tolerance_m": tolerance_m,
+            # the sweep's defaults-registry choices (e.g. fleet.topology) hold in every worker, local or remote
+            "defaults": D.overrides()}
 
 
 def base_row(task: dict[str, Any]) -> dict[str, Any]:
@@ -80,6 +83,8 @@ def execute_run(task: dict[str, Any]) -> dict[str, Any]:
         if any(s in task["run_id"] for s in selectors):
             raise InjectedFailure(f"failure injected by {FAIL_RUNS_ENV}")
         keep = set(task["keep"])
+        if task.get("defaults"):
+            D.set_defaults(**{k.replace(".", "__"): v for k, v in task["defaults"].items()})
         if task["runtime"] == "fleet":
             metrics = _run_fleet(sc, run_dir, keep, task["tolerance_m"])
         else:

@@ -510,6 +510,11 @@ def launch(sc: S.Scenario, out: Path, *, clock: str = "lockstep", speed: float =
                 participants = ({"link", "leader"} | {f"vessel-{i}" for i in range(1, fp.n + 1)}) - expected_losses
 
                 gone_since: dict[str, float] = {}
+                started_at = time.monotonic()
+                # the plant gives up on missing participants after fleet.start_timeout_s; a process that
+                # hangs before it can even say so (e.g. inside Zenoh's session set-up) is caught here
+                start_limit_s = 2 * D.get("fleet.start_timeout_s") + D.get("fleet.lost_grace_s")
+                never_started: list[str] = []
 
                 def lost() -> str | None:
                     # only while the plant runs: after its stop marker everyone leaves
@@ -518,9 +523,13 @@ def launch(sc: S.Scenario, out: Path, *, clock: str = "lockstep", speed: float =
                     now = time.monotonic()
                     with collector.lock:
                         last = collector.progress_at
+                        clock_started = "start" in collector.clock_marks
                     if last is not None and now - last > D.get("fleet.stall_s"):
                         return "plant"  # the clock stopped moving
                     present = alive.alive()
+                    if not clock_started and now - started_at > start_limit_s:
+                        never_started[:] = sorted((participants | {"plant"}) - set(present))
+                        return "start-up"
                     for n in set(alive.disappeared()) & participants:
                         if n in present:
                             gone_since.pop(n, None)  # came back (a pause shorter than the grace)
@@ -528,8 +537,17 @@ def launch(sc: S.Scenario, out: Path, *, clock: str = "lockstep", speed: float =
                             return n
                     return None
 
+                def describe_lost(name: str) -> str:
+                    if name == "start-up":
+                        return (f"the clock did not start within {start_limit_s:g} s; never alive: "
+                                f"{', '.join(never_started) or 'none (the plant did not start the clock)'} "
+                                f"(see their logs in {out / 'logs'})")
+                    return (f"process '{name}' lost: no liveliness token or no progress while its process is "
+                            "still there (frozen, stalled, or cut off from the router)")
+
                 status, error = _watch(group, lambda: group.returncodes().get("plant") == 0, bar.tick, lost,
-                                       dropped=dropped, optional=OPTIONAL_PROCESSES | expected_losses)
+                                       describe_lost=describe_lost, dropped=dropped,
+                                       optional=OPTIONAL_PROCESSES | expected_losses)
             if status == "completed":
                 bar.final()
             if status != "completed":  # tell the viewer before everything stops
