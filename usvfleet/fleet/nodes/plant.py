@@ -79,6 +79,7 @@ class PlantProcess:
         self.start_timeout_s = start_timeout_s
         self.late_steps = 0
         self.late_commands = 0
+        self.cmd_delay_s: list[float] = []  # paced: arrival of each command after its step's start (s)
         self.tx_prev = 0  # vessels' radio transmissions of the previous step (informational in the tick)
         self.pending: dict[int, dict[int, tuple[float, float, int]]] = {}  # early commands by step
         self.latest_step = np.full(self.n, -1, dtype=np.int64)  # paced: step of each vessel's newest command
@@ -192,11 +193,13 @@ class PlantProcess:
                 self.rec.record(k, t, truth, self.plant.psi, lead, cmds)
                 return True
             self._publish_step(k, t, self.tx_prev)
+            # timeseries.npz rewritten during the run (a kill -9 loses < 1 s), while the vessels compute
+            # step k: a paced step's deadline does not pay for the write (tens of ms with 50 vessels)
+            if self.checkpoint.due():
+                self.rec.save_timeseries(self.fp.run_dir, compress=False)
             if not collect(k, cmds, wall0):
                 return False
             self.rec.record(k, t, truth, self.plant.psi, lead, cmds)
-            if self.checkpoint.due():  # timeseries.npz rewritten during the run: a kill -9 loses < 1 s
-                self.rec.save_timeseries(self.fp.run_dir, compress=False)
             with self.lock:
                 self.plant.advance(cmds[:, 0], cmds[:, 1], self.dt)
             self._progress(k, t, wall0, last)
@@ -279,6 +282,8 @@ class PlantProcess:
             c = self._next_cmd(remaining)
             if c is not None and c[1] > 0:
                 ks, vid, u, r, _ = c
+                # how long after its step started (wall) a command came: the paced deadline is dt / speed
+                self.cmd_delay_s.append(time.perf_counter() - (wall0 + ks * self.dt / self.fp.speed))
                 if ks >= self.latest_step[vid - 1]:
                     self.latest_step[vid - 1] = ks
                     cmds[vid - 1, 0], cmds[vid - 1, 1] = u, r
@@ -293,9 +298,18 @@ class PlantProcess:
             "clock": "lockstep" if self.fp.lockstep else "paced", "speed": self.fp.speed,
             "realtime_factor": steps * self.dt / wall_s if wall_s > 0 else None,
             "late_steps": self.late_steps, "late_commands": self.late_commands,
+            "command_delay_ms": _percentiles_ms(self.cmd_delay_s),
             "malformed_rx": self.fp.counters.malformed,
             **self.fp.clock_figures(), "max_rss_mb": peak_rss_mb(),
         })
+
+
+def _percentiles_ms(delays_s: list[float]) -> dict[str, float] | None:
+    """Median, 99th percentile and maximum of paced command delays, in ms (None in lockstep)."""
+    if not delays_s:
+        return None
+    p50, p99, top = np.percentile(np.asarray(delays_s) * 1e3, [50, 99, 100])
+    return {"p50": round(float(p50), 3), "p99": round(float(p99), 3), "max": round(float(top), 3)}
 
 
 if __name__ == "__main__":
