@@ -35,7 +35,7 @@ def main(argv: list[str] | None = None) -> int:
 
     grid = G.load_grid("paper-stress")
     t0 = time.perf_counter()
-    specs = G.expand(grid)
+    specs = G.expand(grid, args.runtime)  # run ids hash the runtime too
     expand_s = time.perf_counter() - t0
     total = len(specs)
     if args.full or args.sample >= total:
@@ -53,6 +53,8 @@ def main(argv: list[str] | None = None) -> int:
                          only=lambda s: s.run_id in keep_ids)
     wall = time.perf_counter() - t1
     n = len(result["rows"])
+    if n == 0:
+        raise SystemExit("no run of the sample was executed")
     rate = n / wall * 60.0
     whole_s = total / rate * 60.0 + expand_s
     sim_s = sum(float(r.get("wall_s") or 0.0) for r in result["rows"])
