@@ -128,7 +128,8 @@ DEFAULTS: dict[str, Any] = {
     # viewer / recording (the viz process and `simulate --viewer/--serve/--rrd`)
     # map frames every 0.2 s of simulation time (5 Hz): smooth enough to watch, cheap to log
     "viz.map_period_s": 0.2,
-    # error/distance plots and network statistics every 0.05 s of simulation time (20 Hz)
+    # error/distance plots and network statistics every 0.05 s of simulation time (20 Hz); the fleet's
+    # plant publishes truth/frame for the viz process at this rate (one delivery per 5 steps at dt 10 ms)
     "viz.scalar_period_s": 0.05,
     # link-counter snapshots for the plots and the drop marks, in simulation time (s)
     "viz.link_stats_period_s": 0.2,
