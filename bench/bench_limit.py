@@ -106,7 +106,7 @@ def main(argv: list[str] | None = None) -> int:
         for dt in (0.01, 0.02):
             print(f"  plain sleep loop at {dt * 1e3:.0f} ms (this machine's floor): "
                   f"{100 * sleep_loop_late_fraction(dt, 20.0):.1f} % of the ticks late")
-        for n, dt in ((20, 0.01), (50, 0.02), (50, 0.01)):
+        for n, dt in ((5, 0.01), (20, 0.01), (20, 0.02), (50, 0.02), (50, 0.01)):
             sc = generate("line", n, duration_s=20.0, dt_s=dt)
             s = fleet(sc, viz=False, clock="paced")
             f = s["processes"]["fleet"]
@@ -114,7 +114,8 @@ def main(argv: list[str] | None = None) -> int:
                   f"({100 * s['late_steps'] / max(s['steps'], 1):.1f} %), late commands "
                   f"{100 * (s.get('late_commands') or 0) / max(s['steps'] * n, 1):.2f} %, achieved "
                   f"{s['realtime_factor']:.2f}x, CPU/step {f['cpu_clock_per_step_ms']:.2f} ms "
-                  f"({f['cpu_clock_per_step_ms'] / (2e3 * dt):.0%} of the 2 cores)")
+                  f"({f['cpu_clock_per_step_ms'] / (2e3 * dt):.0%} of the 2 cores), command delay ms "
+                  f"{s.get('command_delay_ms')}")
     return 0
 
 

@@ -815,7 +815,7 @@ def build_summary(sc: S.Scenario, out: Path, collector: Collector | None, status
         **header, clock=clock, speed=speed if clock == "paced" else None, duration_s=steps * sc.dt_s, dt_s=sc.dt_s,
         seed=sc.seed, wall_s=wall_s, steps=steps, plant_wall_s=plant_info.get("wall_s"),
         realtime_factor=plant_info.get("realtime_factor"), late_steps=plant_info.get("late_steps"),
-        late_commands=plant_info.get("late_commands"),
+        late_commands=plant_info.get("late_commands"), command_delay_ms=plant_info.get("command_delay_ms"),
     )
     for i in range(1, fp.n + 1):
         f = finals.get(f"vessel-{i}", {})
