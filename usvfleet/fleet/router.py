@@ -39,7 +39,8 @@ from types import FrameType
 
 import zenoh
 
-from usvfleet.fleet.supervisor import ENV_PARENT_PID, exit_with_parent
+from usvfleet.config import defaults as D
+from usvfleet.fleet.supervisor import watch_parent
 from usvfleet.fleet.transport import (
     EndpointError,
     client_config,
@@ -262,8 +263,9 @@ def main(argv: list[str] | None = None) -> int:
             print(f"router: {exc}", file=sys.stderr, flush=True)
             return 2
 
-    if ENV_PARENT_PID in os.environ:  # started by a ProcessGroup: die with it
-        exit_with_parent(signal.SIGTERM)
+    # started by a ProcessGroup: die with it (PDEATHSIG and a watch of the launcher's pid that ends
+    # with a hard exit: no router outlives its launcher)
+    watch_parent(signal.SIGTERM)
     stop = threading.Event()
 
     def _on_signal(signum: int, frame: FrameType | None) -> None:
@@ -288,9 +290,22 @@ def main(argv: list[str] | None = None) -> int:
         while not stop.wait(0.2):
             pass
     finally:
-        session.close()
+        _close_bounded(session, float(D.get("fleet.grace_s")))
     print("router: stopped", flush=True)
     return 0
+
+
+def _close_bounded(session: zenoh.Session, timeout_s: float) -> None:
+    """Close the router's session, or exit hard if Zenoh does not let it close within ``timeout_s``.
+
+    (An orphaned router once sat in its close for hours, ignoring SIGTERM.)
+    """
+    closer = threading.Thread(target=session.close, name="router-close", daemon=True)
+    closer.start()
+    closer.join(timeout_s)
+    if closer.is_alive():
+        print(f"router: session did not close within {timeout_s:g} s; exiting", file=sys.stderr, flush=True)
+        os._exit(1)
 
 
 if __name__ == "__main__":
