@@ -220,6 +220,9 @@ def test_scheduled_vessel_faults_with_continue_are_deterministic(tmp_path):
     a, b = (json.loads((o / "summary.json").read_text()) for o in outs)
     assert a["status"] == "completed" and a["steps"] == 400 and a["on_vessel_loss"] == "continue"
     assert a["2"]["lost"] is True and a["2"]["lost_at_s"] == 2.0 and a["processes_lost"] == ["vessel-2"]
+    # the killed vessel's trigger instants until its death come from its live trigger reports
+    killed = a["2"]["trigger_times_s"]
+    assert killed and killed == sorted(killed) and max(killed) < 2.0 and a["2"]["triggers"] == len(killed)
     volatile = {"wall_s", "plant_wall_s", "realtime_factor", "processes", "timeline_s"}  # wall-clock figures
     assert {k: v for k, v in a.items() if k not in volatile} == {k: v for k, v in b.items() if k not in volatile}
     assert (outs[0] / "radio.csv").read_text() == (outs[1] / "radio.csv").read_text()

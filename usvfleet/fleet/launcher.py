@@ -20,6 +20,7 @@ import argparse
 import json
 import math
 import os
+import struct
 import subprocess
 import sys
 import threading
@@ -48,6 +49,7 @@ from usvfleet.fleet.transport import (
     open_session,
     validate_endpoint,
 )
+from usvfleet.fleet.wire import TRIGGER, sender_of
 from usvfleet.output.record import RunRecorder, process_figures, write_summary
 from usvfleet.output.rundir import RunDirError, prepare_run_dir
 
@@ -128,6 +130,7 @@ class Collector:
         self.progress_at: float | None = None  # monotonic time of the last progress message
         self.link: dict[str, Any] = {}
         self.triggers = 0
+        self.trigger_times: dict[int, list[float]] = {}  # vessel -> trigger instants seen (s)
         self.group = group
         self.received = 0  # samples this launcher received (its deliveries)
         self.clock_marks: dict[str, dict[str, float | int | None]] = {}
@@ -222,10 +225,21 @@ class Collector:
 
         return cb
 
-    def _on_trigger(self, _sample: zenoh.Sample) -> None:
+    def _on_trigger(self, sample: zenoh.Sample) -> None:
+        # every trigger instant as it happens: a vessel that dies (a scheduled kill, a crash) sends no
+        # final figures, and its trigger instants until then come from here
+        vid = sender_of(str(sample.key_expr))
+        try:
+            _k, t, _ix, _iy = TRIGGER.unpack(sample.payload.to_bytes())
+        except struct.error:
+            vid = None
         with self.lock:
-            self.triggers += 1
             self.received += 1
+            if vid is None or not 1 <= vid <= self.n_vessels or not math.isfinite(t):
+                self.malformed += 1
+                return
+            self.triggers += 1
+            self.trigger_times.setdefault(vid, []).append(float(t))
 
     def close(self) -> None:
         for s in self._subs:
@@ -809,6 +823,9 @@ def build_summary(sc: S.Scenario, out: Path, collector: Collector | None, status
         f = finals.get(f"vessel-{i}")
         if f is not None:
             rec.trigger_times[i] = list(f["trigger_times_s"])
+        elif collector is not None:  # died without final figures: the instants it announced
+            with collector.lock:
+                rec.trigger_times[i] = sorted(collector.trigger_times.get(i, []))
     rec.save_timeseries(out)  # with the trigger instants the vessels reported
     steps = max(rec.rows - 1, 0)
     summary = rec.summary(
