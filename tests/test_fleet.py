@@ -25,6 +25,7 @@ from usvfleet.fleet.access import participant_credentials
 from usvfleet.fleet.router import wait_ready_file
 from usvfleet.fleet.supervisor import ProcessGroup
 from usvfleet.fleet.transport import Keys, client_config
+from usvfleet.fleet.wire import CMD
 from usvfleet.inproc import simulate
 
 pytestmark = pytest.mark.fleet
@@ -241,6 +242,11 @@ def test_malformed_radio_payload_is_counted_and_dropped(tmp_path):
                 s.put(keys.step(1), b"\xff\xff\xff")
             s.put(keys.step(2), b"short")  # malformed step message
             time.sleep(0.5)
+        with zenoh.open(client_config(run["router"], credentials=participant_credentials(access, "vessel-3"))) as s:
+            time.sleep(1.0)  # a faulty vessel's commands: not finite / announcing more than one transmission
+            s.put(keys.cmd(3), CMD.pack(10**9, float("nan"), 0.0, 0))
+            s.put(keys.cmd(3), CMD.pack(10**9 + 1, 0.0, 0.0, 7))
+            time.sleep(0.5)
         code, _, err = finish(proc)
     finally:
         if proc.poll() is None:
@@ -250,6 +256,7 @@ def test_malformed_radio_payload_is_counted_and_dropped(tmp_path):
     summary = json.loads((out / "summary.json").read_text())
     assert summary["1"]["malformed_rx"] >= 5
     assert summary["2"]["malformed_rx"] >= 1
+    assert json.loads((out / "plant.json").read_text())["malformed_rx"] == 2
     assert summary["status"] == "completed"
 
 

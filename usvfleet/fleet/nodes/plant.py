@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import queue
 import struct
 import threading
@@ -231,7 +232,9 @@ class PlantProcess:
             self.fp.counters.malformed += 1
             return None
         vid = sender_of(key)
-        if vid is None or not 0 <= vid <= self.n:
+        # a command the plant cannot apply (non-finite values; more than one radio transmission in a
+        # step, which the link emulator would wait for in vain) is counted and dropped like garbage
+        if vid is None or not 0 <= vid <= self.n or not (math.isfinite(u) and math.isfinite(r)) or ntx > 1:
             self.fp.counters.malformed += 1
             return None
         return k, vid, u, r, ntx
