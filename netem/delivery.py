@@ -168,19 +168,7 @@ class Deliveries:
         else:
             bucket.append(delivery)
         if self._record:
-            self.rows.append(
-                {
-                    "send_s": send_s,
-                    "src": ledger.src,
-                    "dst": ledger.dst,
-                    "seq": seq,
-                    "bits": bits,
-                    "fate": "delivered",
-                    "reason": "",
-                    "deliver_s": deliver_s,
-                    "queue_delay_s": 0.0,
-                }
-            )
+            self.rows.append(_fate_row(ledger, send_s, seq, bits, "delivered", "", deliver_s, 0.0))
 
     def drop(self, ledger: LinkLedger, send_s: float, seq: int, bits: int, reason: str,
              queue_delay_s: float | None) -> None:
@@ -188,19 +176,7 @@ class Deliveries:
         ledger.dropped[reason] += 1
         ledger.last_reason = reason
         if self._record:
-            self.rows.append(
-                {
-                    "send_s": send_s,
-                    "src": ledger.src,
-                    "dst": ledger.dst,
-                    "seq": seq,
-                    "bits": bits,
-                    "fate": "dropped",
-                    "reason": reason,
-                    "deliver_s": None,
-                    "queue_delay_s": queue_delay_s,
-                }
-            )
+            self.rows.append(_fate_row(ledger, send_s, seq, bits, "dropped", reason, None, queue_delay_s))
 
     def settle(self, ledger: LinkLedger, send_s: float, send_step: int, seq: int, bits: int, start_s: float,
                airtime_s: float, outcome: tuple) -> None:
@@ -250,19 +226,8 @@ class Deliveries:
         ledger.latency_ns[key] = ledger.latency_ns.get(key, 0) + 1
         self._file(deliver_step, Delivery(ledger.src, ledger.dst, payload, send_s, deliver_s, seq))
         if self._record:
-            self.rows.append(
-                {
-                    "send_s": send_s,
-                    "src": ledger.src,
-                    "dst": ledger.dst,
-                    "seq": seq,
-                    "bits": bits,
-                    "fate": "delivered",
-                    "reason": "corrupt-wrong-index" if wrong else "",
-                    "deliver_s": deliver_s,
-                    "queue_delay_s": queue_delay_s,
-                }
-            )
+            row_reason = "corrupt-wrong-index" if wrong else ""
+            self.rows.append(_fate_row(ledger, send_s, seq, bits, "delivered", row_reason, deliver_s, queue_delay_s))
         if dup_flight_s is not None:
             dup_arrival_s = departure_s + dup_flight_s  # the same rules for the copy
             if in_order and dup_arrival_s < ledger.last_arrival:
@@ -274,19 +239,7 @@ class Deliveries:
             ledger.duplicated += 1
             self._file(dup_step, Delivery(ledger.src, ledger.dst, payload, send_s, dup_deliver_s, seq))
             if self._record:
-                self.rows.append(
-                    {
-                        "send_s": send_s,
-                        "src": ledger.src,
-                        "dst": ledger.dst,
-                        "seq": seq,
-                        "bits": bits,
-                        "fate": "duplicate",
-                        "reason": "",
-                        "deliver_s": dup_deliver_s,
-                        "queue_delay_s": queue_delay_s,
-                    }
-                )
+                self.rows.append(_fate_row(ledger, send_s, seq, bits, "duplicate", "", dup_deliver_s, queue_delay_s))
 
     def _file(self, step: int, delivery: Delivery) -> None:
         bucket = self._pending.get(step)
@@ -317,6 +270,13 @@ class Deliveries:
         """Remove and return the fate log rows written so far."""
         rows, self.rows = self.rows, []
         return rows
+
+
+def _fate_row(ledger: LinkLedger, send_s: float, seq: int, bits: int, fate: str, reason: str,
+              deliver_s: float | None, queue_delay_s: float | None) -> dict[str, Any]:
+    """One row of the fate log (``radio.csv``): what became of one message on one link."""
+    return {"send_s": send_s, "src": ledger.src, "dst": ledger.dst, "seq": seq, "bits": bits, "fate": fate,
+            "reason": reason, "deliver_s": deliver_s, "queue_delay_s": queue_delay_s}
 
 
 def latency_stats(histogram_ns: Mapping[int, int]) -> dict[str, float | None]:
