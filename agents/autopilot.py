@@ -12,10 +12,17 @@ model-based feed-forward of the nominal damping::
 
 ``m_u = m - X_udot``, ``m_r = I_z - N_rdot`` and the damping coefficients are
 the vessel's nominal model (for the Otter, :data:`usvfleet.plant.otter.OTTER`),
-i.e. what the designer of the autopilot knows; current, wind, sway coupling
-and the thrusters' limits are not known to it. The integrators are clamped so
-that their term alone never exceeds the vessel's nominal force/moment limit
-(anti-windup), and the integral is frozen while the output is beyond it.
+i.e. what the designer of the autopilot knows; current, wind and sway coupling
+are not known to it. The thrusters' published limits are: the output is
+limited to what two propellers at ``y = -+arm`` can produce, **yaw first**
+(``|tau_N| <= arm (T_max - T_min)``, then ``tau_X`` within
+``[2 T_min + |tau_N|/arm, 2 T_max - |tau_N|/arm]``, so that neither thrust
+saturates). Without that, an infeasible yaw demand saturates both propellers in
+opposite directions and the surge force becomes ``T_max + T_min`` whatever the
+surge loop asks (measured: the vessel kept 0.6 m/s while asking for 0). The
+integrators are clamped so that their term alone never exceeds the nominal
+force/moment limit (anti-windup), and an integral is frozen while its output is
+limited.
 Integration is forward Euler at the control step (the loops are slow
 against it: k dt << 1).
 """
@@ -47,6 +54,9 @@ class AutopilotParams:
         Nominal limits (N, N m) for anti-windup.
     dt_s : float
         Control step (s).
+    thrust_max_n, thrust_min_n, propeller_arm_m : float or None
+        Per-propeller forward and reverse (negative) thrust limits (N) and the propellers' lever arm (m):
+        the output is limited to the feasible set (module docstring); None: not limited.
     """
 
     mass_surge_kg: float
@@ -61,6 +71,9 @@ class AutopilotParams:
     surge_force_max_n: float
     yaw_moment_max_nm: float
     dt_s: float
+    thrust_max_n: float | None = None
+    thrust_min_n: float | None = None
+    propeller_arm_m: float | None = None
 
 
 class SpeedYawAutopilot:
@@ -82,12 +95,21 @@ class SpeedYawAutopilot:
         ff_r = (p.damping_yaw_nms + p.damping_yaw_quadratic_nms2 * abs(r_ref_radps)) * r_ref_radps
         tau_x = p.mass_surge_kg * (p.k_surge_per_s * e_u + p.ki_surge_per_s2 * self.i_u) + ff_u
         tau_n = p.inertia_yaw_kgm2 * (p.k_yaw_per_s * e_r + p.ki_yaw_per_s2 * self.i_r) + ff_r
-        # conditional integration: freeze an integrator while its output is beyond the limit
-        if abs(tau_x) < p.surge_force_max_n or (tau_x > 0) != (e_u > 0):
+        if p.propeller_arm_m is None:
+            sat_x, sat_n = abs(tau_x) >= p.surge_force_max_n, abs(tau_n) >= p.yaw_moment_max_nm
+            out_x, out_n = tau_x, tau_n
+        else:  # the feasible set of the two propellers, yaw first (module docstring)
+            arm, hi, lo = p.propeller_arm_m, p.thrust_max_n, p.thrust_min_n
+            out_n = _clamp(tau_n, arm * (hi - lo))
+            spare = abs(out_n) / arm
+            out_x = min(max(tau_x, 2.0 * lo + spare), 2.0 * hi - spare)
+            sat_x, sat_n = out_x != tau_x, out_n != tau_n
+        # conditional integration: freeze an integrator while its output is limited in its error's direction
+        if not sat_x or (tau_x > 0) != (e_u > 0):
             self.i_u = _clamp(self.i_u + e_u * p.dt_s, p.surge_force_max_n / (p.mass_surge_kg * p.ki_surge_per_s2))
-        if abs(tau_n) < p.yaw_moment_max_nm or (tau_n > 0) != (e_r > 0):
+        if not sat_n or (tau_n > 0) != (e_r > 0):
             self.i_r = _clamp(self.i_r + e_r * p.dt_s, p.yaw_moment_max_nm / (p.inertia_yaw_kgm2 * p.ki_yaw_per_s2))
-        return tau_x, tau_n
+        return out_x, out_n
 
 
 def _clamp(value: float, limit: float) -> float:

@@ -67,7 +67,8 @@ class FormationGuidance:
     use_disturbance_estimate : bool
         ``[switches] observer``: True (``"eso"``) subtracts the observer's sigma-hat in the law;
         False (``"none"``, the ablation) runs the law on the error alone (the observer still runs,
-        so the figures of both are comparable, but its estimate is not used).
+        so the figures of both are comparable, but its estimate is not used). ``"feedforward"``
+        passes the known part of sigma to :meth:`command` instead (``sigma_known``).
     """
 
     __slots__ = ("d", "delta0", "ox", "oy", "beta2", "u_max", "r_max", "rotation",
@@ -91,13 +92,21 @@ class FormationGuidance:
         self.initialised = False
         self.use_sigma = bool(use_disturbance_estimate)
 
-    def command(self, z1: float, z2: float, r_meas_radps: float) -> tuple[float, float]:
-        """Saturated (u_r, r_r) for the transformed error ``zbar = (z1, z2)`` (m)."""
+    def command(self, z1: float, z2: float, r_meas_radps: float,
+                sigma_known: tuple[float, float] | None = None) -> tuple[float, float]:
+        """Saturated (u_r, r_r) for the transformed error ``zbar = (z1, z2)`` (m).
+
+        ``sigma_known`` (m/s, body frame): when given, the law subtracts it instead of the observer's
+        sigma-hat (``[switches] observer = "feedforward"``).
+        """
         if not self.initialised:
             self.zh = [z1, z2]
             self.initialised = True
         den = math.sqrt(z1 * z1 + z2 * z2 + self.beta2)
-        if self.use_sigma:
+        if sigma_known is not None:
+            v1 = -self.ox * z1 / den - sigma_known[0]
+            v2 = -self.oy * z2 / den - sigma_known[1]
+        elif self.use_sigma:
             v1 = -self.ox * z1 / den - self.sh[0]
             v2 = -self.oy * z2 / den - self.sh[1]
         else:  # ablation [switches] observer = "none": no disturbance compensation

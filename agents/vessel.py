@@ -71,8 +71,12 @@ class AgentConfig:
     lt_innovation_gain: float = 2.0
     lt_tau_floor_s: float = 0.25
     lt_cap_growth: float = 1.5
-    observer: Literal["eso", "none"] = "eso"
+    observer: Literal["eso", "feedforward", "none"] = "eso"
     autopilot: AutopilotParams | None = None  # None: the plant takes (u_r, r_r) (kinematic model)
+    # [switches] lead: "none" (the paper: the vessel settles Delta0 behind its slot) or "velocity" (the
+    # reference is moved Delta0 ahead along the formation's velocity, see VesselAgent.lead_shift)
+    lead: Literal["none", "velocity"] = "none"
+    lead_speed_floor_mps: float = 0.5  # below this mean neighbour speed the shift fades out (m/s)
 
 
 @dataclass(slots=True)
@@ -160,6 +164,53 @@ class VesselAgent:
             return vx, vy
         return quantize_index(vx, self.cfg.v0_mps, self.cfg.levels), quantize_index(vy, self.cfg.v0_mps, self.cfg.levels)
 
+    def lead_shift(self, u_mps: float, v_mps: float, psi_rad: float) -> tuple[float, float]:
+        """Shift (m, earth frame) subtracted from s_i^e by ``[switches] lead = "velocity"``.
+
+        With z̄ = J^T s + [Δ0, 0] the law's equilibrium z̄ = 0 is s_i = -Δ0 (cos ψ_i, sin ψ_i): the
+        hand point Δ0 ahead of the bow sits on the slot and, when every vessel sees the leader, every
+        vessel trails its slot by Δ0 (algorithm.md §5). On the kinematic model Δ0 = 0.1 m makes that
+        negligible; a hull with a finite yaw bandwidth needs a Δ0 of metres (README, "The dynamic
+        model"), and then the offset is the error. Shifting every vessel's error by -Δ0 ê, with ê the
+        direction of the formation's velocity, moves the equilibrium to s_i = Δ0 (ê - e_ψ), i.e. onto
+        the slot once the vessel's course is along ê. ê must not be the vessel's own heading (the shift
+        would cancel the Δ0 that makes yaw act on the lateral error); it is the direction of the sum of
+        the received velocity indices Σ_j h_j (neighbours and leader, known on board), turned by the
+        vessel's own crab angle atan2(v, u) so that the *course*, not the heading, aligns with it. The
+        shift fades linearly to zero below a mean neighbour speed ``lead_speed_floor_mps`` (the
+        direction of slow, quantized velocities is meaningless).
+        """
+        sc = self._value_scale()
+        hx, hy = sc * self.sum_x, sc * self.sum_y
+        norm = math.hypot(hx, hy)
+        if norm == 0.0:
+            return 0.0, 0.0
+        scale = self.cfg.delta0_m / max(norm, self.cfg.degree * self.cfg.lead_speed_floor_mps)
+        crab = math.atan2(v_mps, u_mps) if u_mps > 0.0 else 0.0
+        c, s = math.cos(crab), math.sin(crab)
+        return scale * (c * hx + s * hy), scale * (-s * hx + c * hy)
+
+    def known_drift(self, v_mps: float, r_radps: float, psi_rad: float, z1: float, z2: float) -> tuple[float, float]:
+        """The part of sigma the vessel knows without an observer (m/s, body frame).
+
+        Between samples the predicted error obeys ``s' = d_i R(psi) [u, v] - H`` (``H`` the sum of the
+        received velocities), hence ``z-bar' = [d_i u, Delta0 r] - r B z-bar + sigma`` with
+        ``sigma = [0, d_i v] - R(psi)^T H`` exactly; with ``rotation`` other than ``eso`` sigma also holds
+        ``-r B z-bar``. ``[switches] observer = "feedforward"`` uses this in the law instead of the ESO's
+        sigma-hat: the ablation that keeps the neighbours' feed-forward and drops only what the
+        observer learns from the samples (the unmeasured disturbance: e.g. a current the speed log
+        cannot see). ``"none"`` drops both.
+        """
+        sc = self._value_scale()
+        hx, hy = sc * self.sum_x, sc * self.sum_y
+        c, s = math.cos(psi_rad), math.sin(psi_rad)
+        k1 = -(c * hx + s * hy)
+        k2 = self.cfg.degree * v_mps + s * hx - c * hy
+        if self.cfg.rotation != "eso":
+            k1 += r_radps * z2
+            k2 -= r_radps * z1
+        return k1, k2
+
     def due(self, t: float) -> bool:
         """Whether the scheduler's candidate time has come at ``t`` (s)."""
         return t >= self.scheduler.deadline_s - DUE_EPS_S
@@ -208,7 +259,15 @@ class VesselAgent:
         c, s = math.cos(psi_rad), math.sin(psi_rad)
         z1 = c * self.se[0] + s * self.se[1] + cfg.delta0_m
         z2 = -s * self.se[0] + c * self.se[1]
-        u_cmd, r_cmd = self.guidance.command(z1, z2, r_radps)
+        known = self.known_drift(v_mps, r_radps, psi_rad, z1, z2) if cfg.observer == "feedforward" else None
+        if cfg.lead == "none":
+            u_cmd, r_cmd = self.guidance.command(z1, z2, r_radps, known)
+        else:  # [switches] lead = "velocity": the law's equilibrium moved onto the slot (lead_shift). The
+            # observer keeps the unshifted z-bar: both obey the same error dynamics with the same sigma
+            # (the shift is an earth-frame constant between index changes), and its jumps at index
+            # changes would otherwise kick sigma-hat
+            lx, ly = self.lead_shift(u_mps, v_mps, psi_rad)
+            u_cmd, r_cmd = self.guidance.command(z1 - (c * lx + s * ly), z2 - (-s * lx + c * ly), r_radps, known)
         # 5. broadcast and schedule
         payload = None
         index = None

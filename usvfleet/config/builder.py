@@ -36,7 +36,8 @@ def vessel_config(sc: Scenario, fp: FleetParams, vid: int) -> AgentConfig:
         strategy=sc.communication.strategy, period_s=sc.communication.period_s,
         sender_silence_s=sender_silence(sc, fp, vid), lt_innovation_gain=D.get("communication.lt_innovation_gain"),
         lt_tau_floor_s=D.get("communication.lt_tau_floor_s"), lt_cap_growth=D.get("communication.lt_cap_growth"),
-        observer=sc.switches.observer, autopilot=autopilot_params(sc),
+        observer=sc.switches.observer, autopilot=autopilot_params(sc), lead=sc.switches.lead,
+        lead_speed_floor_mps=D.get("guidance.lead_speed_floor_mps"),
     )
 
 
@@ -73,6 +74,7 @@ def autopilot_params(sc: Scenario) -> AutopilotParams | None:
         k_surge_per_s=D.get("autopilot.k_surge_per_s"), ki_surge_per_s2=D.get("autopilot.ki_surge_per_s2"),
         k_yaw_per_s=D.get("autopilot.k_yaw_per_s"), ki_yaw_per_s2=D.get("autopilot.ki_yaw_per_s2"),
         surge_force_max_n=p.surge_force_max_n, yaw_moment_max_nm=p.yaw_moment_max_nm, dt_s=sc.dt_s,
+        thrust_max_n=p.thrust_max_n, thrust_min_n=p.thrust_min_n, propeller_arm_m=p.propeller_arm_m,
     )
 
 

@@ -40,6 +40,8 @@ DEFAULTS: dict[str, Any] = {
     "guidance.delta0_m": 0.1,  # Delta_0 of the error transformation (20)
     "guidance.eso_p1": 200.0,
     "guidance.eso_p2": 1.0e4,
+    # [switches] lead = "velocity": below this mean speed of the received velocities the shift fades (m/s)
+    "guidance.lead_speed_floor_mps": 0.5,
     # actuators (Assumption 1)
     "actuators.surge_max_mps": 2.0,
     "actuators.yaw_rate_max_radps": 2.0,

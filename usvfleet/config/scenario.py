@@ -172,7 +172,12 @@ class SwitchesConfig(_Strict):
     hold: Literal["predict", "hold"] = "predict"
     rotation: Literal["eso", "lumped", "paper"] = "eso"
     quantize: Literal["before", "after"] = "before"
-    observer: Literal["eso", "none"] = "eso"  # ablation: "none" drops the ESO's estimate from the law (issue 13)
+    # ablations of the ESO's estimate in the law: "feedforward" uses the known drift of the received velocities
+    # instead (agents/vessel.py known_drift), "none" drops it altogether (no feed-forward either)
+    observer: Literal["eso", "feedforward", "none"] = "eso"
+    # "none": the paper (the vessel settles Delta0 behind its slot); "velocity": the reference moved Delta0
+    # ahead along the formation's velocity (agents/vessel.py VesselAgent.lead_shift), for a large Delta0
+    lead: Literal["none", "velocity"] = "none"
 
 
 class SensingConfig(_Strict):
