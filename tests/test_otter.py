@@ -118,3 +118,65 @@ def test_wind_on_the_kinematic_model_is_refused():
     data["environment"] = {"current": {"speed_mps": math.inf}}
     with pytest.raises(S.ScenarioError, match="environment.current.speed_mps"):
         S.validate_data(data)
+
+
+# ----------------------------------------------------------------- the formation on the dynamic model
+
+
+def _final_errors(result) -> np.ndarray:
+    return np.array([result.summary[str(i)]["final_error_m"] for i in range(1, 6)])
+
+
+def test_paper_otter_keeps_the_formation_and_lead_removes_the_delta0_offset():
+    sc = S.load("paper-otter").with_overrides(duration_s=25.0)
+    assert sc.plant.model == "otter" and sc.switches.lead == "velocity"
+    kept = simulate(sc)
+    err = np.linalg.norm(kept.recorder.errors(), axis=2)  # (K, N) distance from the slot
+    tail = err[int(0.9 * err.shape[0]):]
+    assert tail.max() < 0.5, tail.max(axis=0)  # every vessel within 0.5 m over the last 2.5 s
+    # the paper's equilibrium (lead "none") puts every vessel Delta0 = 2 m behind its slot
+    behind = simulate(sc.with_overrides(switches={**sc.switches.model_dump(), "lead": "none"}))
+    assert np.all(np.abs(_final_errors(behind) - sc.guidance.delta0_m) < 0.5), _final_errors(behind)
+
+
+def test_autopilot_limits_its_output_to_what_the_propellers_can_do():
+    from usvfleet.agents.autopilot import SpeedYawAutopilot
+    from usvfleet.config.builder import autopilot_params
+    from usvfleet.plant.otter import allocate
+
+    params = autopilot_params(S.load("paper-otter"))
+    assert params is not None and params.propeller_arm_m == OTTER.propeller_arm_m
+    ap = SpeedYawAutopilot(params)
+    for u_ref, r_ref, u, r in [(0.0, 2.0, 0.6, 0.0), (2.0, -2.0, 0.0, 0.3), (-1.0, 0.1, 1.0, 0.0), (1.0, 0.0, 1.0, 0.0)]:
+        tau_x, tau_n = ap.step(u_ref, r_ref, u, r)
+        t1, t2 = allocate(OTTER, tau_x, tau_n)
+        for thrust in (t1, t2):  # no propeller is asked beyond its bollard pull
+            assert OTTER.thrust_min_n - 1e-9 <= thrust <= OTTER.thrust_max_n + 1e-9
+    # a saturated turn still leaves the surge loop in charge: slowing down asks for less thrust than the
+    # sum of the two limits the unlimited command used to produce
+    ap = SpeedYawAutopilot(params)
+    tau_x, tau_n = ap.step(0.0, 2.0, 0.6, 0.0)
+    assert abs(tau_n) == pytest.approx(OTTER.yaw_moment_max_nm)
+    assert tau_x == pytest.approx(OTTER.thrust_max_n + OTTER.thrust_min_n)
+    tau_x, tau_n = ap.step(0.0, 0.05, 0.6, 0.0)
+    assert tau_x < 0.0 and abs(tau_n) < OTTER.yaw_moment_max_nm
+
+
+def test_feedforward_ablation_keeps_the_neighbours_drift_and_none_loses_the_formation():
+    sc = S.load("paper").with_overrides(duration_s=15.0)
+    ff = simulate(sc.with_overrides(switches={**sc.switches.model_dump(), "observer": "feedforward"}))
+    assert _final_errors(ff).max() < 0.5, _final_errors(ff)
+    none = simulate(sc.with_overrides(switches={**sc.switches.model_dump(), "observer": "none"}))
+    assert _final_errors(none).max() > 2.0, _final_errors(none)
+
+
+def test_quantizer_range_must_cover_the_current_over_ground():
+    data = S.load("paper").model_dump(mode="python")
+    data["environment"] = {"current": {"speed_mps": 1.0, "variation_mps": 0.2}}
+    with pytest.raises(S.ScenarioError, match=r"quantizer\.v0_mps: must be >= .*current.* = 3\.4"):
+        S.validate_data(data)
+    data["plant"] = {"onboard_velocity": "water"}  # through the water the current is not in the velocity
+    S.validate_data(data)
+    data["plant"] = {"onboard_velocity": "ground"}
+    data["quantizer"] = {"v0_mps": 3.5, "levels": 31}
+    S.validate_data(data)
