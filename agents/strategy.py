@@ -193,6 +193,7 @@ class LossTolerantSelfTriggered(SelfTriggered):
     def __init__(self) -> None:
         self.cap_s: float | None = None  # current cap on the interval to the next sample (s)
         self.silence_mark_s: dict[int, float] = {}  # per sender: when silence was last acted on (s)
+        self.silent: list[int] = []  # senders found silent at this step
 
     def _silent_sender(self, agent, t_s: float) -> bool:
         cfg = agent.cfg
@@ -202,6 +203,7 @@ class LossTolerantSelfTriggered(SelfTriggered):
             if t_s - since > limit:
                 self.silence_mark_s[j] = t_s
                 found = True
+                self.silent.append(j)
         return found
 
     def sample_due(self, agent, t_s, psi_rad, changed, sense):
@@ -209,6 +211,7 @@ class LossTolerantSelfTriggered(SelfTriggered):
         if self.cap_s is None:
             self.cap_s = cfg.trigger.tau_max_s
         due, _ = super().sample_due(agent, t_s, psi_rad, changed, sense)
+        self.silent.clear()
         last = agent.last_trigger_s
         if not due and last is not None:
             since = t_s - last
@@ -218,6 +221,14 @@ class LossTolerantSelfTriggered(SelfTriggered):
         if not due:
             return False, None
         measurement = sense()
+        for j in self.silent:  # communication.lt_stale: what a silent sender's held index becomes
+            if cfg.lt_stale == "own" and j != 0:
+                agent.replace_held(j)
+            elif cfg.lt_stale == "track":
+                value = agent.tracked_velocity(j, t_s, measurement, psi_rad)
+                if value is not None:
+                    agent.replace_held(j, value)
+        agent.record_fixes(t_s, measurement, psi_rad)
         if last is not None:
             ex, ey = agent.error_from(measurement, psi_rad)
             innovation = max(abs(ex - agent.se[0]), abs(ey - agent.se[1]))

@@ -71,6 +71,8 @@ class AgentConfig:
     lt_innovation_gain: float = 2.0
     lt_tau_floor_s: float = 0.25
     lt_cap_growth: float = 1.5
+    # a silent sender's held index: kept, replaced by the own, or by its velocity tracked by relative sensing
+    lt_stale: Literal["keep", "own", "track"] = "keep"
     observer: Literal["eso", "feedforward", "none"] = "eso"
     autopilot: AutopilotParams | None = None  # None: the plant takes (u_r, r_r) (kinematic model)
     # [switches] lead: "none" (the paper: the vessel settles Delta0 behind its slot) or "velocity" (the
@@ -132,6 +134,10 @@ class VesselAgent:
         self.messages_sent = 0
         self.bits_sent = 0
         self.trigger_times_s: list[float] = []
+        # own position by dead reckoning from the start (m, earth frame, arbitrary origin): only for the
+        # relative-track velocity estimate of self-triggered-lt (communication.lt_stale = "track")
+        self.odometry: list[float] | None = [0.0, 0.0] if cfg.lt_stale == "track" else None
+        self.fixes: dict[int, tuple[float, float, float]] = {}  # sender: (t, x, y) of its last sensed position
 
     # ----------------------------------------------------------------- helpers
     def _value_scale(self) -> float:
@@ -163,6 +169,47 @@ class VesselAgent:
         if self.raw:
             return vx, vy
         return quantize_index(vx, self.cfg.v0_mps, self.cfg.levels), quantize_index(vy, self.cfg.v0_mps, self.cfg.levels)
+
+    def record_fixes(self, t_s: float, m: RelativeMeasurement, psi: float) -> None:
+        """Store every sensed sender's position (own odometry + measured offset, earth frame)."""
+        if self.odometry is None:
+            return
+        c, s = math.cos(psi), math.sin(psi)
+        ox, oy = self.odometry
+        pairs = list(zip(self.cfg.neighbours, m.neighbours, strict=True))
+        if m.leader is not None:
+            pairs.append((0, m.leader))
+        for j, (bx, by) in pairs:
+            self.fixes[j] = (t_s, ox + c * bx - s * by, oy + s * bx + c * by)
+
+    def tracked_velocity(self, sender: int, t_s: float, m: RelativeMeasurement, psi: float) -> tuple[int, int] | None:
+        """Index pair of a sender's mean velocity between its last fix and the measurement ``m`` now, or None."""
+        old = self.fixes.get(sender)
+        if self.odometry is None or old is None or t_s - old[0] <= 0.0:
+            return None
+        if sender == 0:
+            if m.leader is None:
+                return None
+            bx, by = m.leader
+        else:
+            bx, by = m.neighbours[self.cfg.neighbours.index(sender)]
+        c, s = math.cos(psi), math.sin(psi)
+        x = self.odometry[0] + c * bx - s * by
+        y = self.odometry[1] + s * bx + c * by
+        h = t_s - old[0]
+        return (quantize_index((x - old[1]) / h, self.cfg.v0_mps, self.cfg.levels),
+                quantize_index((y - old[2]) / h, self.cfg.v0_mps, self.cfg.levels))
+
+    def replace_held(self, sender: int, value: tuple[float, float] | None = None) -> None:
+        """Replace the held value of a silent neighbour by the vessel's own last broadcast value.
+
+        In a settled formation every vessel moves with the leader, so the own velocity is a better
+        prior for a neighbour whose messages were lost than its value from before the loss.
+        """
+        vx, vy = (self.own_x, self.own_y) if value is None else value
+        self.sum_x += vx - self.nbr_x[sender]
+        self.sum_y += vy - self.nbr_y[sender]
+        self.nbr_x[sender], self.nbr_y[sender] = vx, vy
 
     def lead_shift(self, u_mps: float, v_mps: float, psi_rad: float) -> tuple[float, float]:
         """Shift (m, earth frame) subtracted from s_i^e by ``[switches] lead = "velocity"``.
@@ -220,6 +267,10 @@ class VesselAgent:
              inbox: Sequence[tuple[int, bytes]], sense: Callable[[], RelativeMeasurement]) -> StepResult:
         cfg = self.cfg
         # 1. dead-reckoning prediction of the sampled error over the last step
+        if self.odometry is not None and self.prev_psi is not None:  # own dead-reckoned track (lt_stale "track")
+            ddx, ddy = step_displacement(self.prev_psi, u_mps, v_mps, r_radps, t_s - self.prev_t)
+            self.odometry[0] += ddx
+            self.odometry[1] += ddy
         if self.prev_psi is not None and cfg.hold == "predict":
             h = t_s - self.prev_t
             dx, dy = step_displacement(self.prev_psi, u_mps, v_mps, r_radps, h)

@@ -111,3 +111,33 @@ def test_fair_event_triggered_settles_where_the_literal_one_does_not() -> None:
     fair = _paper("event-triggered-predict")
     assert _late_max_error(fair) < 0.5
     assert sum(fair.summary[str(i)]["triggers"] for i in range(1, 6)) < sum(literal.summary[str(i)]["triggers"] for i in range(1, 6))
+
+
+@pytest.mark.parametrize("stale", ["own", "track"])
+def test_a_silent_neighbours_held_index_is_replaced(stale: str) -> None:
+    import dataclasses
+
+    from usvfleet.agents.vessel import VesselAgent
+    from usvfleet.config.builder import vessel_config
+    from usvfleet.plant.sensors import RelativeMeasurement
+
+    sc = S.load("paper").with_overrides(communication={"strategy": "self-triggered-lt"})
+    cfg = dataclasses.replace(vessel_config(sc, S.resolve(sc), 1), lt_stale=stale)
+    agent = VesselAgent(cfg)  # vessel 1: neighbours 2 and 3, sees the leader
+    assert cfg.neighbours == (2, 3)
+    agent.own_x, agent.own_y = 4, -1
+    agent.nbr_x[2], agent.nbr_y[2] = 9, 9  # an old index of neighbour 2
+    agent.sum_x, agent.sum_y = 9, 9
+    at0 = RelativeMeasurement(neighbours=((-5.0, 5.0), (5.0, -5.0)), leader=(0.0, 0.0))
+    agent.record_fixes(0.0, at0, 0.0)
+    if stale == "own":
+        agent.replace_held(2)
+        assert (agent.nbr_x[2], agent.nbr_y[2]) == (4, -1)
+    else:  # neighbour 2 moved 2 m along +x in 1 s while the vessel stood still: index round(2 / (6/31)) = 10
+        assert agent.odometry == [0.0, 0.0]
+        at1 = RelativeMeasurement(neighbours=((-3.0, 5.0), (5.0, -5.0)), leader=(0.0, 0.0))
+        value = agent.tracked_velocity(2, 1.0, at1, 0.0)
+        assert value == (10, 0)
+        agent.replace_held(2, value)
+        assert (agent.nbr_x[2], agent.nbr_y[2]) == (10, 0)
+    assert (agent.sum_x, agent.sum_y) == (agent.nbr_x[2], agent.nbr_y[2])  # the sums follow

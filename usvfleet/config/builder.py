@@ -36,6 +36,7 @@ def vessel_config(sc: Scenario, fp: FleetParams, vid: int) -> AgentConfig:
         strategy=sc.communication.strategy, period_s=sc.communication.period_s,
         sender_silence_s=sender_silence(sc, fp, vid), lt_innovation_gain=D.get("communication.lt_innovation_gain"),
         lt_tau_floor_s=D.get("communication.lt_tau_floor_s"), lt_cap_growth=D.get("communication.lt_cap_growth"),
+        lt_stale=D.get("communication.lt_stale"),
         observer=sc.switches.observer, autopilot=autopilot_params(sc), lead=sc.switches.lead,
         lead_speed_floor_mps=D.get("guidance.lead_speed_floor_mps"),
     )

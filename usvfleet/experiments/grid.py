@@ -28,6 +28,7 @@ Grid format (TOML)
 
     [report]                          # optional, see usvfleet.experiments.report
     baseline_blocks = ["ideal"]       # ideal-link runs of the headline and the trade-off plot
+    headline_blocks = ["loss"]        # breaking points stated in the headline (default: loss, burst, capacity)
     tolerance_m = 0.5                 # convergence tolerance (m)
     lost_rms_m = 1.0                  # steady-state RMS above which the formation counts as lost (m)
 
@@ -97,7 +98,8 @@ PARTITION_PRESETS = ("none", "split-halves", "split-halves-permanent", "isolate-
 
 _TOP_KEYS = ("name", "description", "base", "formation", "seeds", "keep", "set", "axes", "zip", "blocks", "report")
 _BLOCK_KEYS = ("description", "base", "formation", "seeds", "keep", "set", "axes", "zip")
-_REPORT_KEYS = ("baseline_blocks", "breaking_blocks", "tolerance_m", "lost_rms_m", "comparable_slack")
+_REPORT_KEYS = ("baseline_blocks", "breaking_blocks", "headline_blocks", "tolerance_m", "lost_rms_m",
+                "comparable_slack")
 
 
 
@@ -236,7 +238,7 @@ def parse_grid(data: dict[str, Any], *, source: Path | None = None, text: str = 
         raise GridError("report: must be a table")
     _check_keys(report, _REPORT_KEYS, "report")
     names = {b.name for b in blocks}
-    for key in ("baseline_blocks", "breaking_blocks"):
+    for key in ("baseline_blocks", "breaking_blocks", "headline_blocks"):
         for b in report.get(key, []):
             if b not in names:
                 raise GridError(f"report.{key}: no block named {b!r} (blocks: {', '.join(sorted(names))})")

@@ -748,7 +748,10 @@ def write_report(out: Path, rows: list[dict[str, Any]] | None = None, grid_info:
     breaking_names = list(opts.get("breaking_blocks", [n for n, v in stress_views.items() if v.numeric]))
     breaking = {n: (stress_views[n], breaking_points(stress_views[n], lost_rms_m)) for n in breaking_names
                 if n in stress_views}
-    headline_names = [n for n in ("loss", "capacity") if n in breaking] or list(breaking)[:2]
+    # the blocks whose breaking points the headline states: [report] headline_blocks, else the loss, burst and
+    # capacity blocks of paper-stress, else the first two
+    headline_names = ([n for n in opts.get("headline_blocks", []) if n in breaking]
+                      or [n for n in ("loss", "burst", "capacity") if n in breaking] or list(breaking)[:2])
     comp = bits_comparison(rows, baseline, slack, out)
     headline = headline_text(comp, {n: breaking[n] for n in headline_names}, tolerance_m, lost_rms_m)
     pareto = pareto_text(comp)
