@@ -183,6 +183,13 @@ class LossTolerantSelfTriggered(SelfTriggered):
        back towards ``tau_max``. On an ideal link innovations come only from
        quantization and stay mostly small, so the scheme sends about what the
        original does.
+    4. **A silent neighbour's held index** is replaced (``communication.lt_stale``):
+       by the vessel's own last broadcast index (``"own"``, the default: in a
+       settled formation every vessel moves with the leader, so the own velocity
+       is a better prior than a value from before the loss), kept (``"keep"``),
+       or by the neighbour's mean velocity between two relative fixes and the
+       own odometry (``"track"``). The leader's index is never replaced (the
+       leader repeats it, rule 1). Figures in the README.
     """
 
     name = "self-triggered-lt"

@@ -72,7 +72,7 @@ class AgentConfig:
     lt_tau_floor_s: float = 0.25
     lt_cap_growth: float = 1.5
     # a silent sender's held index: kept, replaced by the own, or by its velocity tracked by relative sensing
-    lt_stale: Literal["keep", "own", "track"] = "keep"
+    lt_stale: Literal["keep", "own", "track"] = "own"
     observer: Literal["eso", "feedforward", "none"] = "eso"
     autopilot: AutopilotParams | None = None  # None: the plant takes (u_r, r_r) (kinematic model)
     # [switches] lead: "none" (the paper: the vessel settles Delta0 behind its slot) or "velocity" (the

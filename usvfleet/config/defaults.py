@@ -70,8 +70,10 @@ DEFAULTS: dict[str, Any] = {
     "communication.lt_innovation_gain": 2.0,  # innovation above this x delta_i G(t) halves the cap (-)
     "communication.lt_tau_floor_s": 0.25,  # the cap never goes below this (s)
     "communication.lt_cap_growth": 1.5,  # factor by which a small innovation lets the cap grow back (-)
-    # a neighbour found silent: its held index is kept ("keep") or replaced by the vessel's own ("own")
-    "communication.lt_stale": "keep",
+    # a neighbour found silent: its held index is kept ("keep"), replaced by the vessel's own ("own": in a
+    # settled formation every vessel moves with the leader; measured best under bursts, README), or by its
+    # velocity tracked from two relative fixes and the own odometry ("track")
+    "communication.lt_stale": "own",
     # link emulator / fleet runtime
     "fleet.router": "tcp/127.0.0.1:0",
     # Zenoh lease (ms) of sessions and routers of a multi-host run (--allow-remote): an outage of the
