@@ -201,17 +201,18 @@ class VesselAgent:
                 quantize_index((y - old[2]) / h, self.cfg.v0_mps, self.cfg.levels))
 
     def replace_held(self, sender: int, value: tuple[float, float] | None = None) -> None:
-        """Replace the held value of a silent neighbour by the vessel's own last broadcast value.
+        """Replace the held value of a silent neighbour by ``value`` (default: the own last broadcast value).
 
         In a settled formation every vessel moves with the leader, so the own velocity is a better
-        prior for a neighbour whose messages were lost than its value from before the loss.
+        prior for a neighbour whose messages were lost than its value from before the loss
+        (``communication.lt_stale = "own"``); ``"track"`` passes :meth:`tracked_velocity` instead.
         """
         vx, vy = (self.own_x, self.own_y) if value is None else value
         self.sum_x += vx - self.nbr_x[sender]
         self.sum_y += vy - self.nbr_y[sender]
         self.nbr_x[sender], self.nbr_y[sender] = vx, vy
 
-    def lead_shift(self, u_mps: float, v_mps: float, psi_rad: float) -> tuple[float, float]:
+    def lead_shift(self, u_mps: float, v_mps: float) -> tuple[float, float]:
         """Shift (m, earth frame) subtracted from s_i^e by ``[switches] lead = "velocity"``.
 
         With z̄ = J^T s + [Δ0, 0] the law's equilibrium z̄ = 0 is s_i = -Δ0 (cos ψ_i, sin ψ_i): the
@@ -317,7 +318,7 @@ class VesselAgent:
             # observer keeps the unshifted z-bar: both obey the same error dynamics with the same sigma
             # (the shift is an earth-frame constant between index changes), and its jumps at index
             # changes would otherwise kick sigma-hat
-            lx, ly = self.lead_shift(u_mps, v_mps, psi_rad)
+            lx, ly = self.lead_shift(u_mps, v_mps)
             u_cmd, r_cmd = self.guidance.command(z1 - (c * lx + s * ly), z2 - (-s * lx + c * ly), r_radps, known)
         # 5. broadcast and schedule
         payload = None

@@ -52,7 +52,8 @@ def main() -> None:
                 previous = index
         per_vessel_s = sc.duration_s * len(sent)
         label = strategy if strategy.startswith("self") else f"{strategy} {period_s:g} s"
-        print(f"{label:24s} RMS {metrics['rms_error_ss_m']:.3f} m   index code {10 * messages / per_vessel_s:5.1f} bit/s"
+        print(f"{label:24s} RMS {metrics['rms_error_ss_m']:.3f} m   "
+              f"index code {10 * messages / per_vessel_s:5.1f} bit/s"
               f"   change code {bits / per_vessel_s:5.1f} bit/s per vessel")
 
 

@@ -147,7 +147,8 @@ def test_autopilot_limits_its_output_to_what_the_propellers_can_do():
     params = autopilot_params(S.load("paper-otter"))
     assert params is not None and params.propeller_arm_m == OTTER.propeller_arm_m
     ap = SpeedYawAutopilot(params)
-    for u_ref, r_ref, u, r in [(0.0, 2.0, 0.6, 0.0), (2.0, -2.0, 0.0, 0.3), (-1.0, 0.1, 1.0, 0.0), (1.0, 0.0, 1.0, 0.0)]:
+    cases = [(0.0, 2.0, 0.6, 0.0), (2.0, -2.0, 0.0, 0.3), (-1.0, 0.1, 1.0, 0.0), (1.0, 0.0, 1.0, 0.0)]
+    for u_ref, r_ref, u, r in cases:
         tau_x, tau_n = ap.step(u_ref, r_ref, u, r)
         t1, t2 = allocate(OTTER, tau_x, tau_n)
         for thrust in (t1, t2):  # no propeller is asked beyond its bollard pull

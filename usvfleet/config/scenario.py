@@ -321,14 +321,16 @@ class Scenario(_Strict):
                 raise ValueError(f"vessels[{v.id}].tau_min_s: must be < tau_max_s ({tmin} >= {tmax})")
         umax = self.actuators.surge_max_mps + max(abs(v.sway_mps) for v in self.vessels)
         cur = self.environment.current
-        if self.plant.onboard_velocity == "ground" and (cur.speed_mps or cur.variation_mps):  # over ground, the current adds to the velocity
+        # over ground (a Doppler log) the current adds to the velocity the vessel quantizes
+        if self.plant.onboard_velocity == "ground" and (cur.speed_mps or cur.variation_mps):
             umax += cur.speed_mps + cur.variation_mps
             what = "surge_max_mps + |sway_mps| + current speed + variation"
         else:
             what = "surge_max_mps + |sway_mps|"
         if self.quantizer.v0_mps < umax:
             raise ValueError(
-                f"quantizer.v0_mps: must be >= {what} = {umax:g} so that velocities are not saturated (got {self.quantizer.v0_mps:g})"
+                f"quantizer.v0_mps: must be >= {what} = {umax:g} so that velocities are not saturated "
+                f"(got {self.quantizer.v0_mps:g})"
             )
         if n > 1:
             lam2 = _lambda2(n, tuple(self.topology.edges))
