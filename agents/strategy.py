@@ -183,6 +183,13 @@ class LossTolerantSelfTriggered(SelfTriggered):
        back towards ``tau_max``. On an ideal link innovations come only from
        quantization and stay mostly small, so the scheme sends about what the
        original does.
+    4. **A silent neighbour's held index** is replaced (``communication.lt_stale``):
+       by the vessel's own last broadcast index (``"own"``, the default: in a
+       settled formation every vessel moves with the leader, so the own velocity
+       is a better prior than a value from before the loss), kept (``"keep"``),
+       or by the neighbour's mean velocity between two relative fixes and the
+       own odometry (``"track"``). The leader's index is never replaced (the
+       leader repeats it, rule 1). Figures in the README.
     """
 
     name = "self-triggered-lt"
@@ -193,6 +200,7 @@ class LossTolerantSelfTriggered(SelfTriggered):
     def __init__(self) -> None:
         self.cap_s: float | None = None  # current cap on the interval to the next sample (s)
         self.silence_mark_s: dict[int, float] = {}  # per sender: when silence was last acted on (s)
+        self.silent: list[int] = []  # senders found silent at this step
 
     def _silent_sender(self, agent, t_s: float) -> bool:
         cfg = agent.cfg
@@ -202,6 +210,7 @@ class LossTolerantSelfTriggered(SelfTriggered):
             if t_s - since > limit:
                 self.silence_mark_s[j] = t_s
                 found = True
+                self.silent.append(j)
         return found
 
     def sample_due(self, agent, t_s, psi_rad, changed, sense):
@@ -209,6 +218,7 @@ class LossTolerantSelfTriggered(SelfTriggered):
         if self.cap_s is None:
             self.cap_s = cfg.trigger.tau_max_s
         due, _ = super().sample_due(agent, t_s, psi_rad, changed, sense)
+        self.silent.clear()
         last = agent.last_trigger_s
         if not due and last is not None:
             since = t_s - last
@@ -218,6 +228,14 @@ class LossTolerantSelfTriggered(SelfTriggered):
         if not due:
             return False, None
         measurement = sense()
+        for j in self.silent:  # communication.lt_stale: what a silent sender's held index becomes
+            if cfg.lt_stale == "own" and j != 0:
+                agent.replace_held(j)
+            elif cfg.lt_stale == "track":
+                value = agent.tracked_velocity(j, t_s, measurement, psi_rad)
+                if value is not None:
+                    agent.replace_held(j, value)
+        agent.record_fixes(t_s, measurement, psi_rad)
         if last is not None:
             ex, ey = agent.error_from(measurement, psi_rad)
             innovation = max(abs(ex - agent.se[0]), abs(ey - agent.se[1]))

@@ -172,7 +172,12 @@ class SwitchesConfig(_Strict):
     hold: Literal["predict", "hold"] = "predict"
     rotation: Literal["eso", "lumped", "paper"] = "eso"
     quantize: Literal["before", "after"] = "before"
-    observer: Literal["eso", "none"] = "eso"  # ablation: "none" drops the ESO's estimate from the law (issue 13)
+    # ablations of the ESO's estimate in the law: "feedforward" uses the known drift of the received velocities
+    # instead (agents/vessel.py known_drift), "none" drops it altogether (no feed-forward either)
+    observer: Literal["eso", "feedforward", "none"] = "eso"
+    # "none": the paper (the vessel settles Delta0 behind its slot); "velocity": the reference moved Delta0
+    # ahead along the formation's velocity (agents/vessel.py VesselAgent.lead_shift), for a large Delta0
+    lead: Literal["none", "velocity"] = "none"
 
 
 class SensingConfig(_Strict):
@@ -315,9 +320,17 @@ class Scenario(_Strict):
             if tmin is not None and not tmin < tmax:
                 raise ValueError(f"vessels[{v.id}].tau_min_s: must be < tau_max_s ({tmin} >= {tmax})")
         umax = self.actuators.surge_max_mps + max(abs(v.sway_mps) for v in self.vessels)
+        cur = self.environment.current
+        # over ground (a Doppler log) the current adds to the velocity the vessel quantizes
+        if self.plant.onboard_velocity == "ground" and (cur.speed_mps or cur.variation_mps):
+            umax += cur.speed_mps + cur.variation_mps
+            what = "surge_max_mps + |sway_mps| + current speed + variation"
+        else:
+            what = "surge_max_mps + |sway_mps|"
         if self.quantizer.v0_mps < umax:
             raise ValueError(
-                f"quantizer.v0_mps: must be >= surge_max_mps + |sway_mps| = {umax:g} so that velocities are not saturated (got {self.quantizer.v0_mps:g})"
+                f"quantizer.v0_mps: must be >= {what} = {umax:g} so that velocities are not saturated "
+                f"(got {self.quantizer.v0_mps:g})"
             )
         if n > 1:
             lam2 = _lambda2(n, tuple(self.topology.edges))
