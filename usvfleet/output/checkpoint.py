@@ -17,7 +17,6 @@ from pathlib import Path
 
 from usvfleet.config import defaults as D
 from usvfleet.viz._env import rerun_binary, rerun_env
-from usvfleet.viz.reader import verify_recording
 
 __all__ = ["Periodic", "repair_recording"]
 
@@ -65,6 +64,9 @@ def repair_recording(path: Path, timeout_s: float = 60.0) -> bool:
     RuntimeError
         If the file cannot be repaired (the original is kept).
     """
+    # imported here: the reader pulls in the Rerun SDK (0.5 s), which no fleet process but the viz needs
+    from usvfleet.viz.reader import verify_recording
+
     path = Path(path)
     if not path.exists():
         return False

@@ -5,14 +5,15 @@
 It subscribes to the plant's decimated copy of ground truth (``truth/frame``:
 the tick's format, at ``viz.scalar_period_s`` of simulation time), trigger events
 (``stats/trigger/*``), link statistics (``stats/link``) and run events
-(``events``). It is not a participant of the clock: the plant never waits for
-it. Zenoh callbacks only queue samples; the main loop drains the queue and, when
-it falls behind, logs only the newest truth frame (older ones are dropped and
-counted) while every trigger and event is kept. Of the frames it reads, only
-those the logger wants are decoded (``viz.map_period_s``: 5 Hz map,
-``viz.scalar_period_s``: 20 Hz plots, in simulation time); rows go to Rerun in
-columns (:mod:`usvfleet.viz.columns`). The process runs at a lower CPU
-priority (``viz.nice``) so that it never takes a core from the clock.
+(``events``). The plant waits for its liveliness before the clock starts (it
+announces itself once its recording is open, so that the recording begins at
+t = 0) but never for its work: Zenoh's network thread only queues samples. The main loop logs every frame and
+every trigger and event, in order; a backlog is caught up after the run ends
+(the launcher waits for it). Of the frames, only those the logger wants are
+decoded (``viz.map_period_s``: 5 Hz map, ``viz.scalar_period_s``: 20 Hz plots,
+in simulation time); rows go to Rerun in columns (:mod:`usvfleet.viz.columns`).
+The process runs at a lower CPU priority (``viz.nice``) so that it never takes
+a core from the clock.
 """
 
 from __future__ import annotations
@@ -42,8 +43,6 @@ def main(argv: list[str] | None = None) -> int:
     add_process_args(ap)
     add_viewer_args(ap)
     args = ap.parse_args(argv)
-    from usvfleet.output.runviz import RunViz
-
     try:  # lower priority first: everything after this competes with the clock's processes
         os.nice(int(defaults.get("viz.nice")))
     except OSError:
@@ -52,6 +51,10 @@ def main(argv: list[str] | None = None) -> int:
     viz = None
     try:
         options = ViewerOptions.from_args(args, default_rrd=fp.run_dir / "recording.rrd")
+        from usvfleet.output.runviz import RunViz
+
+        # the recording (file, served port) is open before the clock starts: a viz process killed
+        # mid-run leaves what it had, and a viewer can join from the first step
         viz = RunViz(fp.scenario, options, run_name=fp.run_dir.name, fp=fp.params)
         fp.subscribe(fp.keys.truth("frame"), "tick")
         fp.subscribe(fp.keys.stats("trigger/*"), "trigger")
@@ -59,7 +62,6 @@ def main(argv: list[str] | None = None) -> int:
         fp.subscribe(fp.keys.events, "event")
         fp.announce()
         n = fp.params.n
-        dropped = 0
         done = False
         link_state: dict[str, str] | None = None
         checkpoint = Periodic()  # the recording reaches the file at least this often
@@ -68,14 +70,12 @@ def main(argv: list[str] | None = None) -> int:
                 viz.log.flush()
             batch = [fp.inbox.get()]
             fp.mark_clock("start")  # first sample: the clock runs (only the first call counts)
-            while True:  # drain: keep up by skipping stale truth frames
+            while True:  # drain what is queued
                 try:
                     batch.append(fp.inbox.get_nowait())
                 except queue.Empty:
                     break
             ticks = [b for b in batch if b[0] == "tick"]
-            newest = ticks[-1] if ticks else None
-            dropped += max(len(ticks) - 1, 0)
             for item in batch:
                 kind, key, payload, _ = item
                 try:
@@ -91,7 +91,7 @@ def main(argv: list[str] | None = None) -> int:
                     elif kind == "event":
                         d = json.loads(payload)
                         viz.event(float(d["t_s"]), str(d["text"]), str(d.get("level", "INFO")))
-                    elif kind == "tick" and item is newest:
+                    elif kind == "tick":  # every frame: the plant already sends only the due ones
                         k, t, _tx = TICK_HEAD.unpack_from(payload)
                         if k == STOP_STEP:
                             done = True
@@ -109,8 +109,8 @@ def main(argv: list[str] | None = None) -> int:
         fp.mark_clock("stop")
         st = viz.log.stats
         print(f"viz: {st.states_in} truth frames in, {st.map_frames} map and {st.scalar_frames} scalar frames logged, "
-              f"{st.triggers} triggers, {dropped} stale frames skipped", flush=True)
-        fp.publish_final({"name": "viz", "dropped_frames": dropped, "malformed": fp.counters.malformed,
+              f"{st.triggers} triggers", flush=True)
+        fp.publish_final({"name": "viz", "malformed": fp.counters.malformed,
                           "rrd": str(viz.rrd_path) if viz.rrd_path else None, "declared_keys": fp.declared_keys})
         return 0
     finally:
