@@ -7,7 +7,13 @@ system's headless Chromium with software WebGL (SwiftShader, ``renderer=webgl``:
 the WebGPU renderer crashes on SwiftShader), moves the time cursor with the
 viewer's ``#when=`` URL fragment and writes one PNG per (recording, theme,
 time, layout), plus ``load.json`` with the time the viewer needed to load
-each recording.
+each recording (``decoded_s``: until the viewer logged that it finished
+decoding the file; ``drawn_s``: until the page also stopped changing).
+
+The time cursor is moved by pausing the viewer (space) and clicking the
+collapsed time panel's scrub bar (``#when=`` is not applied to files fetched
+over HTTP); the time field at the bottom right of each PNG shows the time
+actually reached.
 
 Needs ``apt-get install chromium`` and the ``screenshots`` extra
 (``.venv/bin/pip install -e '.[screenshots]'``: Playwright's Python package
@@ -20,7 +26,7 @@ Usage::
 
 ``--map`` adds screenshots with the map maximised (a map-only blueprint is
 served next to the recording). ``--load-only`` measures the load time only.
-Allow 60-90 s per page for the wasm viewer to start on a loaded 2-core machine.
+Allow 1-2 minutes per page on a 2-core machine: software WebGL renders a frame in seconds.
 """
 
 from __future__ import annotations
@@ -70,9 +76,10 @@ class WebViewer:
     row to the browser after 4 minutes, while the HTTP fetch streams at once.
     """
 
-    def __init__(self, files: list[Path], log_path: Path) -> None:
+    def __init__(self, files: list[Path], log_path: Path, urls: list[str] | None = None) -> None:
         self.files = [Path(f).resolve() for f in files]
-        root = self.files[0].parent
+        self.urls = list(urls or [])  # opened as they are (e.g. a live run's rerun+http://.../proxy)
+        root = self.files[0].parent if self.files else log_path.parent
         for f in self.files[1:]:
             if f.parent != root:
                 shutil.copy(f, root / f.name)
@@ -95,13 +102,12 @@ class WebViewer:
             self.stop()
             raise RuntimeError(f"rerun --serve-web did not start (see {log_path})")
 
-    def page_url(self, when: str | None = None) -> str:
+    def page_url(self) -> str:
         query = []
-        for k, f in enumerate(self.files):
+        for f in self.files:
             data = f"http://{LOOPBACK}:{self.http_port}/{f.name}"
-            if when and k == 0:
-                data += f"#when={when}"
             query.append("url=" + quote(data, safe=""))
+        query += ["url=" + quote(u, safe="") for u in self.urls]
         return f"http://{LOOPBACK}:{self.web_port}/?{'&'.join(query)}&renderer=webgl"
 
     def stop(self) -> None:
@@ -117,7 +123,7 @@ class WebViewer:
         self.log.close()
 
 
-def _time_panel_settled(page, region: dict, *, interval_s: float, stable: int, timeout_s: float) -> float | None:
+def _settled(page, region: dict, *, interval_s: float, stable: int, timeout_s: float) -> float | None:
     """Seconds until the screenshot of ``region`` stopped changing ``stable`` times in a row."""
     t0 = time.monotonic()
     last = None
@@ -131,33 +137,85 @@ def _time_panel_settled(page, region: dict, *, interval_s: float, stable: int, t
         else:
             same = 0
         last = shot
-        time.sleep(interval_s)
+        page.wait_for_timeout(1000 * interval_s)
     return None
+
+
+def _open(page, url: str, timeout_s: float) -> dict[str, float | None]:
+    """Open the viewer page; wait until the recording is decoded, pause it, wait until the page stops changing.
+
+    Returns
+    -------
+    dict
+        ``decoded_s``: from the navigation to the viewer's "Finished decoding"
+        log line for the last file (the data is in the viewer's store);
+        ``drawn_s``: until the paused page also stopped changing (None if it
+        kept changing for ``timeout_s``).
+    """
+    t0 = time.monotonic()
+    decoded: list[float] = []
+    page.on("console", lambda m: decoded.append(time.monotonic() - t0) if "Finished decoding" in m.text else None)
+    page.goto(url)
+    n_files = url.count("url=")
+    while len(decoded) < n_files and time.monotonic() - t0 < timeout_s:
+        page.wait_for_timeout(200)
+    # a file opens playing from its start: pause it (space) so that the page can settle
+    page.wait_for_timeout(2000)
+    page.keyboard.press("Space")
+    rest = _settled(page, {"x": 0, "y": 0, **VIEWPORT}, interval_s=2.0, stable=2,
+                    timeout_s=max(1.0, timeout_s - (time.monotonic() - t0)))
+    return {"decoded_s": decoded[-1] if len(decoded) >= n_files else None,
+            "drawn_s": None if rest is None else time.monotonic() - t0 - 4.0}
+
+
+# The collapsed time panel's scrub bar for VIEWPORT (1600 px wide): x of the first and the last
+# time of the recording (measured by clicking it and reading the viewer's time field)
+TIME_BAR_X = (296.0, 1392.0)
+TIME_BAR_Y = 987.0
+
+
+def _seek(page, t_s: float, t_range: tuple[float, float]) -> None:
+    """Move the (paused) time cursor to ``t_s`` by clicking the time panel's scrub bar."""
+    t_min, t_max = t_range
+    frac = 0.0 if t_max <= t_min else min(max((t_s - t_min) / (t_max - t_min), 0.0), 1.0)
+    page.mouse.click(TIME_BAR_X[0] + frac * (TIME_BAR_X[1] - TIME_BAR_X[0]), TIME_BAR_Y)
 
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("rrd", nargs="+", type=Path, help="recordings to look at")
+    ap.add_argument("rrd", nargs="*", type=Path, help="recordings to look at")
+    ap.add_argument("--live", metavar="URL", help="instead: join a served run (rerun+http://127.0.0.1:PORT/proxy) "
+                    "and screenshot it every --every seconds for --live-for seconds")
+    ap.add_argument("--every", type=float, default=20.0)
+    ap.add_argument("--live-for", type=float, default=120.0)
     ap.add_argument("--out", type=Path, default=Path("runs/shots"))
     ap.add_argument("--times", default="0,7,20", help="simulation times (s) of the time cursor, comma-separated")
     ap.add_argument("--themes", default="dark,light")
     ap.add_argument("--map", action="store_true", help="also screenshot the map maximised")
     ap.add_argument("--load-only", action="store_true", help="only measure the load time")
     ap.add_argument("--load-timeout", type=float, default=600.0, help="give up waiting for a load after this (s)")
-    ap.add_argument("--settle", type=float, default=8.0, help="wait this long after a page shows data (s)")
+    ap.add_argument("--settle", type=float, default=3.0, help="wait at least this long after moving the time (s)")
     ap.add_argument("--chromium", default=shutil.which("chromium") or "/usr/bin/chromium")
     args = ap.parse_args(argv)
+    # a TERM ends the run through the finally blocks below: the browser and the rerun server go too
+    signal.signal(signal.SIGTERM, lambda *_: sys.exit(143))
     from playwright.sync_api import sync_playwright
+
+    from usvfleet.viz.reader import read_recording
 
     args.out.mkdir(parents=True, exist_ok=True)
     times = [float(x) for x in args.times.split(",") if x.strip()]
     themes = [x.strip() for x in args.themes.split(",") if x.strip()]
-    loads: dict[str, float | None] = {}
+    loads: dict[str, dict[str, float | None]] = {}
+    if args.live:
+        return _watch_live(args, sync_playwright)
     with sync_playwright() as pw:
         browser = pw.chromium.launch(executable_path=args.chromium, headless=True, args=CHROMIUM_ARGS)
         try:
             for rrd in args.rrd:
                 name = rrd.parent.name if rrd.name == "recording.rrd" else rrd.stem
+                summary = read_recording(rrd)
+                t_range = (summary.sim_time_min_s or 0.0, summary.sim_time_max_s or 0.0)
                 layouts: list[tuple[str, list[Path]]] = [("full", [rrd])]
                 if args.map and not args.load_only:
                     layouts.append(("map", [rrd, _map_blueprint(rrd, args.out / f"{name}-map.rbl")]))
@@ -169,21 +227,18 @@ def main(argv: list[str] | None = None) -> int:
                             page = ctx.new_page()
                             # a software-rendered frame of the wasm viewer can take long on a loaded machine
                             page.set_default_timeout(180_000)
+                            load = _open(page, server.page_url(), args.load_timeout)
+                            print(f"{name} {layout} {theme}: {load}", flush=True)
                             if layout == "full" and theme == themes[0]:
-                                # load time: until the time panel (bottom strip) stops changing
-                                page.goto(server.page_url())
-                                panel = {"x": 0, "y": VIEWPORT["height"] - 140, "width": VIEWPORT["width"], "height": 140}
-                                loads[name] = _time_panel_settled(page, panel, interval_s=2.0, stable=4,
-                                                                  timeout_s=args.load_timeout)
-                                print(f"{name}: loaded in {loads[name]} s", flush=True)
-                                if args.load_only:
-                                    ctx.close()
-                                    continue
+                                loads[name] = {**load, "bytes": rrd.stat().st_size}
+                            if args.load_only:
+                                ctx.close()
+                                continue
                             for t in times:
-                                page.goto(server.page_url(f"sim_time@{t:g}s"))
+                                _seek(page, t, t_range)
                                 page.wait_for_timeout(1000 * args.settle)
-                                _time_panel_settled(page, {"x": 0, "y": 0, **VIEWPORT}, interval_s=1.5, stable=2,
-                                                    timeout_s=args.load_timeout)
+                                _settled(page, {"x": 0, "y": 0, **VIEWPORT}, interval_s=1.5, stable=2,
+                                         timeout_s=args.load_timeout)
                                 path = args.out / f"{name}-{layout}-{theme}-t{t:g}.png"
                                 page.screenshot(path=str(path))
                                 print(f"wrote {path}", flush=True)
@@ -196,14 +251,52 @@ def main(argv: list[str] | None = None) -> int:
     return 0
 
 
+def _watch_live(args: argparse.Namespace, sync_playwright) -> int:
+    """Join a served run in the web viewer; a PNG every ``args.every`` s (the time field shows how far it got)."""
+    server = WebViewer([], args.out / "live-rerun.log", urls=[args.live])
+    try:
+        with sync_playwright() as pw:
+            browser = pw.chromium.launch(executable_path=args.chromium, headless=True, args=CHROMIUM_ARGS)
+            try:
+                ctx = browser.new_context(viewport=VIEWPORT, color_scheme=args.themes.split(",")[0].strip())
+                page = ctx.new_page()
+                page.set_default_timeout(180_000)
+                t0 = time.monotonic()
+                page.on("console", lambda m: print(f"{time.monotonic() - t0:7.1f} s viewer: {m.text[:200]}",
+                                                   flush=True) if m.type in ("error", "warning") else None)
+                page.goto(server.page_url())
+                k = 0
+                while time.monotonic() - t0 < args.live_for:
+                    page.wait_for_timeout(1000 * max(0.0, t0 + (k + 1) * args.every - time.monotonic()))
+                    path = args.out / f"live-{k:02d}.png"
+                    page.screenshot(path=str(path))
+                    print(f"{time.monotonic() - t0:7.1f} s wrote {path}", flush=True)
+                    k += 1
+            finally:
+                browser.close()
+    finally:
+        server.stop()
+    return 0
+
+
 def _map_blueprint(rrd: Path, out: Path) -> Path:
-    """A blueprint with the map alone (same application id as the recording)."""
+    """A blueprint with the map alone (same application id and map bounds as the recording)."""
+    import numpy as np
     from rerun.chunk import RrdReader
 
+    from usvfleet.viz import entities as E
     from usvfleet.viz.blueprint import map_only_blueprint
 
+    bounds = None
+    for chunk in RrdReader(rrd).stream():
+        if chunk.entity_path == f"/{E.GRID}" and chunk.is_static:
+            # the grid's lines span the map bounds exactly
+            batch = chunk.to_record_batch()
+            col = next(n for n in batch.schema.names if n.endswith("LineStrips2D:strips"))
+            pts = np.array([p for strips in batch.column(col).to_pylist() for s in strips for p in s], dtype=float)
+            bounds = (pts[:, 0].min(), pts[:, 0].max(), pts[:, 1].min(), pts[:, 1].max())
     store = RrdReader(rrd).recordings()[0]
-    map_only_blueprint().save(str(store.application_id), str(out))
+    map_only_blueprint(bounds).save(str(store.application_id), str(out))
     return out
 
 

@@ -643,3 +643,101 @@ def test_rerun_tools_write_no_analytics(tmp_path: Path, run_rrd: tuple[Path, Syn
     assert res.returncode == 0, res.stderr
     assert list(home.rglob("*")) == [], "the rerun binary wrote analytics files"
     assert "anonymous usage data" not in res.stdout + res.stderr
+
+
+# ------------------------------------------------- both runtimes: current layer, timely drop marks
+
+
+def _lossy_current_scenario(tmp_path: Path, duration_s: float) -> Path:
+    """The paper scenario with lossy links and a 0.3 m/s current towards +x, as a TOML file."""
+    import tomllib
+
+    from usvfleet.config import scenario as S
+
+    data = tomllib.loads(S.load("paper").to_toml())
+    data["name"] = "lossy-current"
+    data["duration_s"] = duration_s
+    data["network"]["profile"] = "lossy"
+    data["environment"]["current"]["speed_mps"] = 0.3
+    path = tmp_path / "lossy-current.toml"
+    path.write_text(S.validate_data(data).to_toml())
+    return path
+
+
+def _drop_send_times(radio_csv: Path) -> np.ndarray:
+    import csv
+
+    with radio_csv.open() as fh:
+        return np.array(sorted(float(r["send_s"]) for r in csv.DictReader(fh) if r["fate"] == "dropped"))
+
+
+def _times_of(path: Path, entity: str, column_suffix: str) -> list[tuple[float, list]]:
+    rows: list[tuple[float, list]] = []
+    for chunk in RrdReader(path).stream():
+        if chunk.entity_path != entity or chunk.is_static:
+            continue
+        b = chunk.to_record_batch()
+        col = next(n for n in b.schema.names if n.endswith(column_suffix))
+        t = (b.column(E.SIM_TIME).cast("int64").to_numpy() / 1e9).tolist()
+        rows += list(zip(t, b.column(col).to_pylist()))
+    return sorted(rows, key=lambda r: r[0])
+
+
+def _assert_current_and_drops(rrd: Path, radio_csv: Path, *, max_lag_s: float) -> None:
+    from usvfleet.config import defaults
+
+    arrow_s = defaults.get("viz.current_arrow_s")
+    current = _times_of(rrd, "/map/earth/layers/current", "Arrows2D:vectors")
+    assert len(current) >= 10, len(current)
+    for _, vectors in current:
+        assert vectors and all(v == pytest.approx([0.3 * arrow_s, 0.0]) for v in vectors)
+    legend = _times_of_static(rrd, "/map/earth/legend/labels", "Points2D:labels")
+    assert any(text.startswith("ocean current (0.3 m/s") for text in legend), legend
+    drops = _drop_send_times(radio_csv)
+    assert len(drops) >= 5, "the lossy profile dropped too few messages to test with"
+    marked = np.array([t for t, crosses in _times_of(rrd, "/map/earth/drops", "LineStrips2D:strips") if crosses])
+    assert len(marked), "no drop was marked on the map"
+    # every drop shows within max_lag_s (a stats snapshot, then a map frame), and no mark without a drop
+    lag = np.array([marked[marked >= t - 1e-9].min() - t for t in drops if (marked >= t - 1e-9).any()])
+    last_frame = max(t for t, _ in _times_of(rrd, "/map/earth/drops", "LineStrips2D:strips"))
+    assert len(lag) >= int((drops < last_frame - max_lag_s).sum()), "drops without a mark after them"
+    assert lag.max() <= max_lag_s, f"a drop was marked {lag.max():.2f} s late"
+    since = np.array([t - drops[drops <= t + 1e-9].max() for t in marked])
+    assert since.max() <= max_lag_s + 1.0 + 1e-6  # a cross lives 1 s
+
+
+def _times_of_static(path: Path, entity: str, column_suffix: str) -> list:
+    for chunk in RrdReader(path).stream():
+        if chunk.entity_path == entity and chunk.is_static:
+            b = chunk.to_record_batch()
+            col = next(n for n in b.schema.names if n.endswith(column_suffix))
+            return [x for row in b.column(col).to_pylist() for x in (row or [])]
+    return []
+
+
+def test_current_and_drops_on_the_map_in_process(tmp_path: Path) -> None:
+    """simulate: the current as arrows on the map and in the legend; drops marked within 0.4 s."""
+    sc = _lossy_current_scenario(tmp_path, 4.0)
+    out = tmp_path / "inproc"
+    res = subprocess.run([PY, "-m", "usvfleet.cli", "simulate", "--scenario", str(sc), "--out", str(out),
+                          "--no-figures"], env={**os.environ, "CI": "true"}, capture_output=True,
+                         text=True, timeout=180, check=False)
+    assert res.returncode == 0, res.stderr[-2000:]
+    # a link-stats snapshot every 0.2 s, then the next map frame (0.2 s)
+    _assert_current_and_drops(out / "recording.rrd", out / "radio.csv", max_lag_s=0.4 + 1e-6)
+
+
+def test_current_and_drops_on_the_map_in_the_fleet(tmp_path: Path) -> None:
+    """usvfleet run (lockstep, own processes): the same layer, and drop marks as timely as in-process."""
+    sc = _lossy_current_scenario(tmp_path, 4.0)
+    out = tmp_path / "fleet"
+    proc = subprocess.Popen([PY, "-m", "usvfleet.cli", "run", "--scenario", str(sc), "--out", str(out),
+                             "--no-figures", "--quiet"], env={**os.environ, "CI": "true"},
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
+    try:
+        _, err = proc.communicate(timeout=240)
+    finally:
+        _kill_group(proc)
+    assert proc.returncode == 0, err[-2000:]
+    # the viz process may skip a stale truth frame under load: one map period more than in-process
+    _assert_current_and_drops(out / "recording.rrd", out / "radio.csv", max_lag_s=0.6 + 1e-6)

@@ -95,10 +95,13 @@ def fleet_blueprint(
         name="Triggers",
     )
     network = rrb.Tabs(
-        _series(E.NET_TOTAL, "Network totals (messages/s, bits/s, dropped)"),
+        _series(E.NET_TOTAL, "Network totals (messages/s, dropped)",
+                contents=[f"{E.NET_TOTAL}/sent_per_s", f"{E.NET_TOTAL}/delivered_per_s", f"{E.NET_TOTAL}/dropped"]),
         _series(E.NET_SENT, "Messages/s sent, by sender"),
         _series(E.NET_DELIVERED, "Messages/s delivered, by sender"),
-        _series(f"{E.NETWORK}/bits_per_s", "Bits/s by sender"),
+        _series(f"{E.NETWORK}/bits_per_s", "Bits/s by sender and in total",
+                contents=[f"{E.NETWORK}/bits_per_s/**", f"{E.NET_TOTAL}/bits_offered_per_s",
+                          f"{E.NET_TOTAL}/bits_delivered_per_s"]),
         _series(E.NET_DROPS, "Drops by reason (cumulative)"),
         _series(E.NET_QUEUE, "Queue depth (max) per link"),
         _series(E.NET_LATENCY, "Latency (ms) per link"),
@@ -110,7 +113,9 @@ def fleet_blueprint(
             rrb.TextLogView(origin=E.EVENTS, name="Events"),
             row_shares=[9.0, 1.0],
         ),
-        rrb.Vertical(errors, distances, triggers, network, row_shares=[1.0, 1.0, 1.0, 1.0]),
+        # the error plot is taller: on its fixed 0-1 m range the viewer labels the 0.1 m ticks
+        # only when they are about 20 px apart (its grid is decimal)
+        rrb.Vertical(errors, distances, triggers, network, row_shares=[1.6, 1.0, 1.0, 1.0]),
         column_shares=[3.0, 2.0],
     )
     return rrb.Blueprint(

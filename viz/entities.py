@@ -68,6 +68,7 @@ DROPS = f"{EARTH}/drops"
 LAYERS = f"{EARTH}/layers"
 LEADER_PATH = f"{EARTH}/leader_path"
 VESSELS = f"{EARTH}/vessels"
+VESSEL_LABELS = f"{EARTH}/vessel_labels"
 HEADINGS = f"{EARTH}/headings"
 SLOTS = f"{EARTH}/slots"
 LINKS = f"{EARTH}/links"
@@ -82,7 +83,7 @@ DRAW_ORDER: dict[str, float] = {
     SLOTS: 3.0,
     LEADER_LINKS: 4.0,
     LINKS: 4.5,
-    LAYERS: 5.0,
+    LAYERS: 1.5,  # background fields (the ocean current) under trails, links and vessels
     DROPS: 6.0,
     PINGS: 6.5,
     HEADINGS: 7.0,
@@ -90,6 +91,7 @@ DRAW_ORDER: dict[str, float] = {
     VESSELS: 9.0,
     LEADER: 10.0,
     LEADER_LABEL: 10.0,
+    VESSEL_LABELS: 10.5,
     LEGEND: 11.0,
     TIME_LABEL: 12.0,
 }

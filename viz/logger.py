@@ -260,6 +260,8 @@ class FleetLogger:
         self._trail: list[list[tuple[float, float]]] = []
         self._trail_styled: set[int] = set()
         self._layers: set[str] = set()
+        self._label_offset = np.zeros(2)
+        self._legend_arrows: list[tuple[str, tuple[int, ...]]] = []
         # link statistics
         self._link_order: list[str] = []
         self._senders: list[int] = []
@@ -302,6 +304,7 @@ class FleetLogger:
         scenario_name: str,
         *,
         map_bounds: tuple[float, float, float, float] | None = None,
+        legend_arrows: Sequence[tuple[str, Sequence[int]]] = (),
     ) -> None:
         """Log what does not change during the run, and the blueprint.
 
@@ -326,10 +329,14 @@ class FleetLogger:
         map_bounds : tuple of float, optional
             ``(x_min, x_max, y_min, y_max)`` of the map (m), fixed for the whole
             run; default: the leader path and the slots along it, plus a margin.
+        legend_arrows : sequence of (str, RGB)
+            Extra legend rows drawn as an arrow, one per arrow layer the run
+            will log with :meth:`log_layer` (text, colour).
         """
         if not self.enabled:
             return
         with self._lock:
+            self._legend_arrows = [(str(text), tuple(int(c) for c in col)) for text, col in legend_arrows]
             self._ids = [int(i) for i in vessel_ids]
             self._index = {v: k for k, v in enumerate(self._ids)}
             self._offsets = np.array(
@@ -411,9 +418,10 @@ class FleetLogger:
         rec.log(f"{E.GRID}/scale", rr.LineStrips2D([bar], colors=[P.REFERENCE], radii=[-2.0],
                                                   labels=[f"scale {step:g} m"], show_labels=True,
                                                   draw_order=E.DRAW_ORDER[E.LEGEND]), static=True)
-        # legend, top-left: one sample of each link state and mark, labelled
-        lx, ly = x0 + 0.03 * (x1 - x0), y1 - 0.05 * (y1 - y0)
-        dy = 0.05 * (y1 - y0)
+        self._label_offset = np.array([0.02 * (x1 - x0), 0.035 * (y1 - y0)])
+        # legend, top-left, right of the y-axis labels: one sample of each link state and mark, labelled
+        lx, ly = x0 + 0.075 * (x1 - x0), y1 - 0.05 * (y1 - y0)
+        dy = 0.04 * (y1 - y0)
         seg = 0.05 * (x1 - x0)
         items: list[tuple[str, tuple[int, int, int, int]]] = [
             (f"link {s}", _rgba(P.link_state_color(s))) for s in P.LINK_STATE_ORDER
@@ -422,6 +430,8 @@ class FleetLogger:
                   ("trigger: sampled + broadcast (ring)", _rgba((200, 200, 200))),
                   ("message dropped (cross)", _rgba(P.DROP_MARK)),
                   ("slot (ring in vessel colour)", _rgba(P.REFERENCE))]
+        n_marks = len(items)
+        items += [(text, _rgba(col)) for text, col in self._legend_arrows]
         strips, colors, label_pos, label_txt = [], [], [], []
         for k, (text, col) in enumerate(items):
             y = ly - k * dy
@@ -434,12 +444,18 @@ class FleetLogger:
                 colors.append(col)
             elif text.startswith("leader"):
                 strips.append(_arc(np.array([lx, y]), np.array([lx + seg, y]), 0.25))
+            elif k >= n_marks:  # an arrow layer (e.g. the ocean current)
+                c = np.array([lx + seg, y])
+                strips += [np.array([[lx, y], c]), np.array([c + [-0.3 * seg, 0.2 * dy], c, c + [-0.3 * seg, -0.2 * dy]])]
+                colors.append(col)
             else:
                 strips.append(np.array([[lx, y], [lx + seg, y]]))
             colors.append(col)
-            # Rerun centres a label on its point: shift it by half an estimated text width
-            # (about 0.008 of the map width per character in the default layout)
-            label_pos.append([lx + seg * 1.3 + 0.5 * len(text) * 0.008 * (x1 - x0), y])
+            # Rerun centres a label on its point horizontally and draws it about 15 px below: shift it
+            # by half an estimated text width (about 0.008 of the map width per character in the
+            # default layout) and up by half a row (15 px is 0.6 row in the default layout and 0.4
+            # with the map maximised)
+            label_pos.append([lx + seg * 1.3 + 0.5 * len(text) * 0.008 * (x1 - x0), y + 0.5 * dy])
             label_txt.append(text)
         rec.log(E.LEGEND, rr.LineStrips2D(strips, colors=colors, radii=[-2.0], draw_order=E.DRAW_ORDER[E.LEGEND]),
                 static=True)
@@ -448,8 +464,13 @@ class FleetLogger:
         # styles of the layers logged every map frame
         n = len(self._ids)
         vcol = [P.vessel_color(v) for v in self._ids]
-        rec.log(E.VESSELS, rr.Points2D.from_fields(colors=vcol, radii=[-VESSEL_POINT_UI], labels=[str(v) for v in self._ids],
-                                                  show_labels=True, draw_order=E.DRAW_ORDER[E.VESSELS]), static=True)
+        rec.log(E.VESSELS, rr.Points2D.from_fields(colors=vcol, radii=[-VESSEL_POINT_UI],
+                                                  draw_order=E.DRAW_ORDER[E.VESSELS]), static=True)
+        # labels on points of their own, up and to the right of each vessel: a label centred
+        # under its vessel hid under the leader's diamond (vessel 1 sits on the leader)
+        rec.log(E.VESSEL_LABELS, rr.Points2D.from_fields(colors=vcol, radii=[-0.5], labels=[str(v) for v in self._ids],
+                                                        show_labels=True, draw_order=E.DRAW_ORDER[E.VESSEL_LABELS]),
+                static=True)
         rec.log(E.VESSEL_OUTLINES, rr.Points2D.from_fields(colors=[(15, 15, 15)], radii=[-(VESSEL_POINT_UI + 2.0)],
                                                           draw_order=E.DRAW_ORDER[E.VESSEL_OUTLINES]), static=True)
         rec.log(E.HEADINGS, rr.Arrows2D.from_fields(colors=vcol, radii=[-1.5], draw_order=E.DRAW_ORDER[E.HEADINGS]),
@@ -527,6 +548,21 @@ class FleetLogger:
         )
 
     # ----------------------------------------------------------------- state
+
+    def map_due(self, t_s: float) -> bool:
+        """Whether :meth:`log_state` at ``t_s`` would log a map frame (the rate of :meth:`log_layer`).
+
+        Parameters
+        ----------
+        t_s : float
+            Simulation time (s).
+
+        Returns
+        -------
+        bool
+            True when a map frame is due (or time went backwards).
+        """
+        return t_s >= self._next_map_t - _EPS or t_s < self._last_t - _EPS
 
     def state_due(self, t_s: float) -> bool:
         """Whether :meth:`log_state` at ``t_s`` would log anything (a caller can skip building the frame).
@@ -638,6 +674,7 @@ class FleetLogger:
         shown = np.where(ok[:, None], pos, np.nan)
         self._row(E.VESSELS, "points", t, None, shown)
         self._row(E.VESSEL_OUTLINES, "points", t, None, shown)
+        self._row(E.VESSEL_LABELS, "points", t, None, shown + self._label_offset)
         if len(psi) == n:
             vec = HEADING_ARROW_M * np.stack([np.cos(psi), np.sin(psi)], axis=1)
             vec[~(ok & np.isfinite(psi))] = 0.0
@@ -654,7 +691,7 @@ class FleetLogger:
         self._log_trails(t, pos, ok)
         x0, x1, y0, y1 = self._bounds if self._bounds is not None else (0.0, 1.0, 0.0, 1.0)
         self._row(E.TIME_LABEL, "points", t, None, [[x0 + 0.5 * (x1 - x0), y1 - 0.03 * (y1 - y0)]],
-                  [f"t = {t:6.1f} s"])
+                  [f"t = {t:.1f} s"])
 
     def _log_links(self, t: float, pos: np.ndarray, leader: np.ndarray, link_state: Mapping[str, str] | None) -> None:
         states: dict[tuple[int, int], str] = {}
@@ -687,6 +724,12 @@ class FleetLogger:
 
     def _log_marks(self, t: float, pos: np.ndarray, leader: np.ndarray) -> None:
         self._pings = [(tp, v) for tp, v in self._pings if t - tp < PING_LIFETIME_S and tp <= t + _EPS]
+        # one ring per vessel, from its latest trigger: a vessel that samples every step at the
+        # start would otherwise draw dozens of concentric rings that read as a filled disk
+        latest: dict[int, float] = {}
+        for tp, v in self._pings:
+            latest[v] = max(tp, latest.get(v, -math.inf))
+        self._pings = [(tp, v) for v, tp in latest.items()]
         rings, colors = [], []
         r0, r1 = PING_RADIUS_M
         for tp, v in self._pings:
@@ -755,7 +798,7 @@ class FleetLogger:
     # ----------------------------------------------------------------- layers
 
     def log_layer(self, name: str, t_s: float, *, origins_m: np.ndarray, vectors_m: np.ndarray,
-                  color: Sequence[int] = (0, 160, 255), step: int | None = None) -> None:
+                  color: Sequence[int] = P.CURRENT, step: int | None = None) -> None:
         """Add arrows to an extra map layer ``map/earth/layers/<name>`` (e.g. an ocean current).
 
         Parameters
@@ -767,7 +810,8 @@ class FleetLogger:
         origins_m, vectors_m : numpy.ndarray, shape (M, 2)
             Arrow tails and vectors in the earth frame (m).
         color : sequence of int
-            RGB colour of the layer (pick one outside :mod:`viz.palette`'s families).
+            RGB colour of the layer (pick one outside :mod:`viz.palette`'s families;
+            default :data:`viz.palette.CURRENT`); drawn translucent.
         step : int, optional
             Plant step; default: step of the latest state.
         """
@@ -777,7 +821,7 @@ class FleetLogger:
             path = f"{E.LAYERS}/{name}"
             if path not in self._layers:
                 self._layers.add(path)
-                self.rec.log(path, rr.Arrows2D.from_fields(colors=[tuple(color)], radii=[-1.5],
+                self.rec.log(path, rr.Arrows2D.from_fields(colors=[_rgba(color, 190)], radii=[-1.5],
                                                           draw_order=E.DRAW_ORDER[E.LAYERS]), static=True)
             self._row(path, "arrows", t_s, step, (np.asarray(origins_m, float), np.asarray(vectors_m, float)))
             self._maybe_flush()

@@ -65,6 +65,9 @@ REFERENCE: RGB = (128, 128, 128)
 """Reference lines in plots (0.5 m bound, desired distances)."""
 GRID: tuple[int, int, int, int] = (128, 128, 128, 60)
 """Map grid lines (RGBA), faint on both themes."""
+CURRENT: RGB = (90, 170, 255)
+"""The ocean current's arrows on the map (a light sea blue, paler than vessel 1's blue; drawn thin and
+translucent as a lattice, so it never reads as a vessel)."""
 TOTAL_SENT: RGB = (128, 128, 128)
 TOTAL_DELIVERED: RGB = LINK_STATE_COLORS["delivering"]
 TOTAL_DROPPED: RGB = DROP_MARK

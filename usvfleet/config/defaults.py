@@ -139,6 +139,10 @@ DEFAULTS: dict[str, Any] = {
     "viz.scalar_period_s": 0.05,
     # link-counter snapshots for the plots and the drop marks, in simulation time (s)
     "viz.link_stats_period_s": 0.2,
+    # the ocean current on the map: about this many arrows on a lattice (the current is uniform),
+    # each as long as the drift over viz.current_arrow_s seconds (m per m/s)
+    "viz.current_arrows": 20,
+    "viz.current_arrow_s": 10.0,
     # with a live viewer, buffered columns are sent every this many seconds of wall time
     "viz.live_flush_s": 1.0,
     # nice increment of the viz process: it yields the cores to the processes of the clock

@@ -24,8 +24,12 @@ def _heading_marker(psi_rad: float):
 
 
 def write_figures(out_dir: Path, ts: dict[str, np.ndarray], desired_distance_m: dict[str, float] | None = None,
-                  title: str = "") -> list[Path]:
-    """Write ``fig4_formation.png`` … ``fig7_triggers.png`` into ``out_dir``; return their paths."""
+                  title: str = "", current: tuple[float, float, float] | None = None) -> list[Path]:
+    """Write ``fig4_formation.png`` … ``fig7_triggers.png`` into ``out_dir``; return their paths.
+
+    ``current`` = (speed m/s, direction rad, variation m/s) of the ocean current
+    draws its direction as an arrow in Fig. 4 (None or a zero current: none).
+    """
     out_dir = Path(out_dir)
     t = ts["t"]
     pos = ts["positions"]
@@ -59,6 +63,15 @@ def write_figures(out_dir: Path, ts: dict[str, np.ndarray], desired_distance_m: 
     ax.set_ylabel("y (m)")
     ax.set_aspect("equal", adjustable="datalim")
     ax.set_title(f"Formation pattern {title}".strip())
+    if current is not None and (current[0] or current[2]):
+        speed, direction, variation = current
+        tip = (0.80, 0.93)  # top right, left of the legend: the paths run low on the right
+        tail = (tip[0] - 0.07 * np.cos(direction), tip[1] - 0.07 * np.sin(direction) * 10 / 5.5)
+        text = f"current {speed:g} m/s" + (f" ± {variation:g}" if variation else "")
+        ax.annotate("", xy=tip, xytext=tail, xycoords="axes fraction",
+                    arrowprops={"arrowstyle": "-|>", "color": P.mpl(P.CURRENT), "lw": 2.0})
+        ax.text(tip[0] - 0.035, tip[1] - 0.07, text, transform=ax.transAxes, fontsize=8, ha="center",
+                color="k")
     ax.legend(fontsize=8, loc="best")
     ax.grid(alpha=0.3)
     paths.append(_save(fig, out_dir / "fig4_formation.png"))
@@ -96,7 +109,9 @@ def write_figures(out_dir: Path, ts: dict[str, np.ndarray], desired_distance_m: 
     ax.set_xlabel("t (s)")
     ax.set_ylabel("distance (m)")
     ax.set_title("Distances between neighbours")
-    ax.legend(fontsize=8, ncol=len(edges) + 1)
+    handles, labels = ax.get_legend_handles_labels()
+    order = sorted(range(len(labels)), key=lambda k: labels[k].startswith("desired"))  # the reference last
+    ax.legend([handles[k] for k in order], [labels[k] for k in order], fontsize=8, ncol=len(edges) + 1)
     ax.grid(alpha=0.3)
     paths.append(_save(fig, out_dir / "fig6_distances.png"))
 
@@ -140,4 +155,6 @@ def write_run_figures(out: Path, sc: Scenario) -> None:
         for j, oj in zip(vp.neighbours, vp.neighbour_offsets_m):
             if vp.id < j:
                 desired[f"{vp.id}-{j}"] = ((vp.offset_m[0] - oj[0]) ** 2 + (vp.offset_m[1] - oj[1]) ** 2) ** 0.5
-    write_figures(out, load_timeseries(out / "timeseries.npz"), desired, title=f"({sc.name})")
+    c = sc.environment.current
+    write_figures(out, load_timeseries(out / "timeseries.npz"), desired, title=f"({sc.name})",
+                  current=(c.speed_mps, c.direction_rad, c.variation_mps))

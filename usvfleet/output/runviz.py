@@ -15,13 +15,16 @@ from typing import Any
 import numpy as np
 
 from usvfleet.config import defaults
-from usvfleet.config.builder import leader_path
+from usvfleet.config.builder import environment_params, leader_path
 from usvfleet.config.scenario import FleetParams, Scenario, resolve
 from usvfleet.viz.cli import ViewerOptions
+from usvfleet.viz import palette
 from usvfleet.viz.logger import FleetLogger
 from usvfleet.viz.recording import close_recording, open_recording, recording_id_for
 
 APP_ID = "usvfleet"
+CURRENT_LAYER = "current"
+"""Map layer of the ocean current (``map/earth/layers/current``)."""
 
 
 class RunViz:
@@ -42,6 +45,8 @@ class RunViz:
         self.offsets = np.array([vp.offset_m for vp in self.fp.vessels])
         self.last_trigger: dict[int, float] = {}
         self.next_link_t = 0.0
+        self.current = environment_params(sc)[0]
+        self.current_arrow_s = float(defaults.get("viz.current_arrow_s"))
         path = leader_path(sc.leader)
         ts = np.linspace(0.0, sc.duration_s, 400)
         path_xy = np.array([path.position(t) for t in ts])
@@ -52,6 +57,14 @@ class RunViz:
                 if vp.id < j:
                     edges.append((vp.id, j))
                     desired[f"{vp.id}-{j}"] = math.dist(vp.offset_m, oj)
+        bounds = run_bounds(path_xy, self.offsets, np.array([v.position_m for v in sc.vessels]))
+        self.current_origins = current_lattice(bounds, int(defaults.get("viz.current_arrows")))
+        legend = []
+        if self.current.active:
+            c = sc.environment.current
+            text = f"ocean current ({c.speed_mps:g} m/s"
+            text += f" ± {c.variation_mps:g})" if c.variation_mps else ")"
+            legend.append((text, palette.CURRENT))
         self.log.log_setup(
             vessel_ids=[vp.id for vp in self.fp.vessels],
             offsets_m={vp.id: vp.offset_m for vp in self.fp.vessels},
@@ -60,7 +73,8 @@ class RunViz:
             leader_path_xy=path_xy,
             desired_distance_m=desired,
             scenario_name=sc.name,
-            map_bounds=run_bounds(path_xy, self.offsets, np.array([v.position_m for v in sc.vessels])),
+            map_bounds=bounds,
+            legend_arrows=legend,
         )
         self.log.log_event(0.0, f"run {run_name} started: {self.fp.n} vessels, scenario {sc.name!r}", step=0)
 
@@ -78,6 +92,12 @@ class RunViz:
         err = positions_m - self.offsets - np.asarray(leader_xy)[None, :]
         c, s = np.cos(headings_rad), np.sin(headings_rad)
         body = np.stack([c * err[:, 0] + s * err[:, 1], -s * err[:, 0] + c * err[:, 1]], axis=1)
+        if self.current.active and self.log.map_due(t_s):
+            # uniform in space: the same arrow on a lattice over the map, as long as the drift in
+            # viz.current_arrow_s (the plant's current at this time, as the vessels feel it)
+            vec = self.current_arrow_s * np.asarray(self.current.velocity(t_s), dtype=float)
+            self.log.log_layer(CURRENT_LAYER, t_s, origins_m=self.current_origins,
+                               vectors_m=np.repeat(vec[None, :], len(self.current_origins), axis=0), step=k)
         self.log.log_state(t_s, k, positions_m, headings_rad, leader_xy, err, body, link_state)
 
     def trigger(self, t_s: float, vessel_id: int, index_xy: tuple[int, int] | None, step: int | None = None) -> None:
@@ -105,6 +125,33 @@ class RunViz:
     def close(self) -> None:
         self.log.flush()
         close_recording(self.rec)
+
+
+def current_lattice(bounds: tuple[float, float, float, float], count: int) -> np.ndarray:
+    """Tails of the ocean-current arrows: about ``count`` points on a lattice over the map.
+
+    Parameters
+    ----------
+    bounds : tuple of float
+        ``(x_min, x_max, y_min, y_max)`` of the map (m).
+    count : int
+        About how many arrows (>= 1).
+
+    Returns
+    -------
+    numpy.ndarray, shape (M, 2)
+        Arrow tails (m), inset from the edges, in the lower 45 % of the
+        map (the legend and the time label are at the top).
+    """
+    x0, x1, y0, y1 = bounds
+    y1 = y0 + 0.45 * (y1 - y0)
+    aspect = (x1 - x0) / max(y1 - y0, 1e-9)
+    ny = max(1, round(math.sqrt(max(count, 1) / aspect)))
+    nx = max(1, round(max(count, 1) / ny))
+    xs = x0 + (np.arange(nx) + 0.5) * (x1 - x0) / nx
+    ys = y0 + (np.arange(ny) + 0.5) * (y1 - y0) / ny
+    gx, gy = np.meshgrid(xs, ys)
+    return np.stack([gx.ravel(), gy.ravel()], axis=1)
 
 
 def run_bounds(leader_xy: np.ndarray, offsets_m: np.ndarray, initial_xy_m: np.ndarray,
@@ -137,4 +184,4 @@ def run_bounds(leader_xy: np.ndarray, offsets_m: np.ndarray, initial_xy_m: np.nd
     lo, hi = allp.min(axis=0), allp.max(axis=0)
     margin = margin_frac * float(max(hi - lo)) + margin_m
     # room at the top for the legend and the time label
-    return (float(lo[0] - margin), float(hi[0] + margin), float(lo[1] - margin), float(hi[1] + 2.5 * margin))
+    return (float(lo[0] - margin), float(hi[0] + margin), float(lo[1] - margin), float(hi[1] + 3.2 * margin))

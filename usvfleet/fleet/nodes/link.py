@@ -27,7 +27,9 @@ own send time and out with the next step.
 
 At the end it writes ``DIR/radio.csv`` (the per-message fate log) and publishes
 its counters on ``stats/final/link``; during the run it publishes them on
-``stats/link`` about every 0.5 s of wall time.
+``stats/link`` every ``viz.link_stats_period_s`` of simulation time (the
+in-process runtime's rate, so the viewer's drop marks and network plots are as
+timely in both runtimes), and at least every 0.5 s of wall time.
 """
 
 from __future__ import annotations
@@ -36,6 +38,7 @@ import argparse
 import json
 import time
 
+from usvfleet.config import defaults
 from usvfleet.config.builder import build_agent, build_link_model, radio_links
 from usvfleet.fleet.node import FleetProcess, add_process_args, run_main
 from usvfleet.fleet.wire import (
@@ -96,6 +99,8 @@ class LinkProcess:
         self.ticks: dict[int, object] = {}  # lockstep: ticks waiting for their previous step's transmissions
         self.next_k = 0  # next step to serve
         self.last_stats = 0.0
+        self.stats_period_s = float(defaults.get("viz.link_stats_period_s"))
+        self.next_stats_t = 0.0
         fp.announce()
         status = "stopped"
         stop = None  # the plant's stop tick, once it came
@@ -240,8 +245,9 @@ class LinkProcess:
         if self.checkpoint.due():
             self.fate_log.append(self.model.fate_rows())
         now = time.perf_counter()
-        if now - self.last_stats > 0.5:
+        if t + 1e-9 >= self.next_stats_t or now - self.last_stats > 0.5:
             self.last_stats = now
+            self.next_stats_t = t + self.stats_period_s
             self.pub_stats.put(json.dumps({"t_s": t, "counters": self.model.counters(),
                                            "link_state": _link_state(self.model)}).encode())
 
