@@ -427,7 +427,7 @@ class FleetLogger:
             (f"link {s}", _rgba(P.link_state_color(s))) for s in P.LINK_STATE_ORDER
         ]
         items += [("leader link (arc)", _rgba(P.link_state_color("delivering"))),
-                  ("trigger: sampled + broadcast (ring)", _rgba((200, 200, 200))),
+                  ("trigger: sampled + broadcast (ring)", _rgba(P.REFERENCE)),
                   ("message dropped (cross)", _rgba(P.DROP_MARK)),
                   ("slot (ring in vessel colour)", _rgba(P.REFERENCE))]
         n_marks = len(items)
@@ -682,7 +682,9 @@ class FleetLogger:
         if np.isfinite(leader).all():
             self._row(E.LEADER, "strips", t, None, [leader + (LEADER_DIAMOND_M + 0.15) * _DIAMOND,
                                                   leader + LEADER_DIAMOND_M * _DIAMOND])
-            self._row(E.LEADER_LABEL, "points", t, None, [leader + np.array([0.0, LEADER_DIAMOND_M + 1.4])])
+            # up and to the left: the vessel labels sit up and to the right (vessel 1 is on the leader)
+            self._row(E.LEADER_LABEL, "points", t, None, [leader + np.array([-2.5 * LEADER_DIAMOND_M,
+                                                                             LEADER_DIAMOND_M + 1.4])])
             if len(self._offsets) == n:
                 slots = leader[None, :] + self._offsets
                 self._row(E.SLOTS, "strips", t, None, [s + SLOT_RING_M * _CIRCLE for s in slots])
@@ -738,7 +740,7 @@ class FleetLogger:
                 continue
             age = max(0.0, t - tp) / PING_LIFETIME_S
             rings.append(c + (r0 + (r1 - r0) * age) * _CIRCLE)
-            base = P.vessel_color(v) if v > 0 else (200, 200, 200)
+            base = P.vessel_color(v) if v > 0 else P.REFERENCE  # mid grey: shows on both themes
             colors.append(_rgba(base, int(255 * (1.0 - 0.7 * age))))
         self._row(E.PINGS, "strips", t, None, rings, colors)
         self._drops = [(td, s, d) for td, s, d in self._drops if t - td < DROP_LIFETIME_S]

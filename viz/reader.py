@@ -12,6 +12,7 @@ without starting a viewer::
 
 from __future__ import annotations
 
+import os
 import subprocess
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -253,3 +254,42 @@ def merge_recordings(paths: list[Path], out: Path, *, timeout_s: float = 120.0) 
     if res.returncode != 0:
         raise RuntimeError(f"rerun rrd merge failed (exit {res.returncode}):\n{res.stdout}{res.stderr}")
     return Path(out)
+
+
+def optimize_recording(path: str | Path, *, timeout_s: float = 60.0) -> bool:
+    """Compact a recording's chunks in place (``rerun rrd optimize``), e.g. after many periodic flushes.
+
+    A recording flushed often (checkpoints, a live viewer) holds one chunk per
+    entity per flush, which loads slowly; the optimised file has about one per
+    entity. The file is replaced only when the tool succeeded and the result
+    verifies; otherwise it is kept as it was.
+
+    Parameters
+    ----------
+    path : str or pathlib.Path
+        The ``.rrd`` file (closed by its writer).
+    timeout_s : float
+        Largest time for each Rerun tool call (s).
+
+    Returns
+    -------
+    bool
+        True if the file was replaced by its optimised version.
+    """
+    path = Path(path)
+    tmp = path.with_name(f".{path.stem}.optimize.{os.getpid()}.rrd")
+    try:
+        res = subprocess.run(  # noqa: S603 - fixed argv, no shell
+            [str(rerun_binary()), "rrd", "optimize", str(path), "-o", str(tmp)],
+            env=rerun_env(), stdin=subprocess.DEVNULL, capture_output=True, text=True, timeout=timeout_s,
+            check=False,
+        )
+        if res.returncode != 0 or not tmp.exists():
+            return False
+        verify_recording(tmp, timeout_s=timeout_s)
+        os.replace(tmp, path)
+        return True
+    except (RuntimeError, OSError, subprocess.SubprocessError):
+        return False
+    finally:
+        tmp.unlink(missing_ok=True)

@@ -143,6 +143,9 @@ DEFAULTS: dict[str, Any] = {
     # each as long as the drift over viz.current_arrow_s seconds (m per m/s)
     "viz.current_arrows": 20,
     "viz.current_arrow_s": 10.0,
+    # a recording flushed in pieces (checkpoints, live viewer) is compacted at the end (rerun rrd
+    # optimize); give up after this many seconds of wall time and keep it as written
+    "viz.optimize_timeout_s": 30.0,
     # with a live viewer, buffered columns are sent every this many seconds of wall time
     "viz.live_flush_s": 1.0,
     # nice increment of the viz process: it yields the cores to the processes of the clock

@@ -20,6 +20,7 @@ from usvfleet.config.scenario import FleetParams, Scenario, resolve
 from usvfleet.viz.cli import ViewerOptions
 from usvfleet.viz import palette
 from usvfleet.viz.logger import FleetLogger
+from usvfleet.viz.reader import optimize_recording
 from usvfleet.viz.recording import close_recording, open_recording, recording_id_for
 
 APP_ID = "usvfleet"
@@ -123,8 +124,18 @@ class RunViz:
         self.log.log_layer(name, t_s, origins_m=origins_m, vectors_m=vectors_m, **style)
 
     def close(self) -> None:
+        """Send what is buffered, close the sinks, and compact the file if it was flushed in pieces.
+
+        A file flushed periodically (the fleet's checkpoints, a live viewer) has
+        one chunk per entity per flush; ``rerun rrd optimize`` brings it back
+        to about one per entity (a paper fleet run: 2,497 -> 185 chunks in
+        about 1 s), so that it loads fast. A failed compaction keeps the file.
+        """
         self.log.flush()
         close_recording(self.rec)
+        path = self.rrd_path
+        if path is not None and self.log.stats.flushes > 1 and Path(path).exists():
+            optimize_recording(path, timeout_s=float(defaults.get("viz.optimize_timeout_s")))
 
 
 def current_lattice(bounds: tuple[float, float, float, float], count: int) -> np.ndarray:
