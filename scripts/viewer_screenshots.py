@@ -231,6 +231,7 @@ def main(argv: list[str] | None = None) -> int:
                             print(f"{name} {layout} {theme}: {load}", flush=True)
                             if layout == "full" and theme == themes[0]:
                                 loads[name] = {**load, "bytes": rrd.stat().st_size}
+                                page.screenshot(path=str(args.out / f"{name}-loaded.png"))  # what "drawn" shows
                             if args.load_only:
                                 ctx.close()
                                 continue
