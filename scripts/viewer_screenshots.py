@@ -265,6 +265,8 @@ def _watch_live(args: argparse.Namespace, sync_playwright) -> int:
                 t0 = time.monotonic()
                 page.on("console", lambda m: print(f"{time.monotonic() - t0:7.1f} s viewer: {m.text[:200]}",
                                                    flush=True) if m.type in ("error", "warning") else None)
+                page.on("requestfailed", lambda r: print(f"{time.monotonic() - t0:7.1f} s request failed: {r.url[:120]} "
+                                                          f"({r.failure})", flush=True))
                 page.goto(server.page_url())
                 k = 0
                 while time.monotonic() - t0 < args.live_for:

@@ -146,8 +146,9 @@ DEFAULTS: dict[str, Any] = {
     # a recording flushed in pieces (checkpoints, live viewer) is compacted at the end (rerun rrd
     # optimize); give up after this many seconds of wall time and keep it as written
     "viz.optimize_timeout_s": 30.0,
-    # with a live viewer, buffered columns are sent every this many seconds of wall time
-    "viz.live_flush_s": 1.0,
+    # with a live viewer, buffered columns are sent every this many seconds of wall time (one message
+    # per entity each time, ~60 for a paper run: a viewer must ingest them faster than they come)
+    "viz.live_flush_s": 2.0,
     # nice increment of the viz process: it yields the cores to the processes of the clock
     "viz.nice": 10,
 }

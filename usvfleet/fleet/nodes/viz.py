@@ -64,7 +64,12 @@ def main(argv: list[str] | None = None) -> int:
         n = fp.params.n
         done = False
         link_state: dict[str, str] | None = None
-        checkpoint = Periodic()  # the recording reaches the file at least this often
+        # the recording reaches the file at least this often; every flush is one message per entity
+        # to every sink, and a web viewer on a slow machine ingests a few messages per frame: with a
+        # live viewer, flush no more often than the logger's live period (viz.live_flush_s)
+        live = bool(getattr(viz.rec, "live", False))
+        checkpoint = Periodic(max(float(defaults.get("fleet.checkpoint_s")), float(defaults.get("viz.live_flush_s")))
+                              if live else None)
         while not done and not fp.stop.is_set():
             if checkpoint.due():
                 viz.log.flush()
