@@ -111,16 +111,20 @@ class WebViewer:
         return f"http://{LOOPBACK}:{self.web_port}/?{'&'.join(query)}&renderer=webgl"
 
     def stop(self) -> None:
-        self.http.shutdown()
-        if self.proc.poll() is None:
-            for sig in (signal.SIGINT, signal.SIGKILL):
-                try:
-                    os.killpg(self.proc.pid, sig)
-                    self.proc.wait(timeout=5)
-                    break
-                except (ProcessLookupError, subprocess.TimeoutExpired):
-                    continue
-        self.log.close()
+        # the rerun server first: it runs in its own session, so nothing else ends it if this process
+        # is interrupted further down (a stop by `timeout` once left it running)
+        try:
+            if self.proc.poll() is None:
+                for sig in (signal.SIGINT, signal.SIGKILL):
+                    try:
+                        os.killpg(self.proc.pid, sig)
+                        self.proc.wait(timeout=5)
+                        break
+                    except (ProcessLookupError, subprocess.TimeoutExpired):
+                        continue
+        finally:
+            self.http.shutdown()
+            self.log.close()
 
 
 def _settled(page, region: dict, *, interval_s: float, stable: int, timeout_s: float) -> float | None:
