@@ -208,14 +208,7 @@ class Deliveries:
             self.drop(ledger, send_s, seq, bits, reason, queue_delay_s)
             return
         departure_s = start_s + airtime_s
-        # arrival, held back to the latest earlier one of the link for in_order, then the first
-        # step at or after it (at least the step after the send step)
-        arrival_s = departure_s + flight_s
-        if in_order and arrival_s < ledger.last_arrival:
-            arrival_s = ledger.last_arrival
-        if arrival_s > ledger.last_arrival:
-            ledger.last_arrival = arrival_s
-        deliver_step = max(send_step + 1, math.ceil(arrival_s * self._inv_dt - STEP_TOLERANCE))
+        deliver_step = self._arrival_step(ledger, departure_s + flight_s, send_step, in_order)
         deliver_s = deliver_step * self._dt_s
         ledger.delivered += 1
         ledger.bits_delivered += bits
@@ -229,17 +222,24 @@ class Deliveries:
             row_reason = "corrupt-wrong-index" if wrong else ""
             self.rows.append(_fate_row(ledger, send_s, seq, bits, "delivered", row_reason, deliver_s, queue_delay_s))
         if dup_flight_s is not None:
-            dup_arrival_s = departure_s + dup_flight_s  # the same rules for the copy
-            if in_order and dup_arrival_s < ledger.last_arrival:
-                dup_arrival_s = ledger.last_arrival
-            if dup_arrival_s > ledger.last_arrival:
-                ledger.last_arrival = dup_arrival_s
-            dup_step = max(send_step + 1, math.ceil(dup_arrival_s * self._inv_dt - STEP_TOLERANCE))
+            dup_step = self._arrival_step(ledger, departure_s + dup_flight_s, send_step, in_order)  # same rules
             dup_deliver_s = dup_step * self._dt_s
             ledger.duplicated += 1
             self._file(dup_step, Delivery(ledger.src, ledger.dst, payload, send_s, dup_deliver_s, seq))
             if self._record:
                 self.rows.append(_fate_row(ledger, send_s, seq, bits, "duplicate", "", dup_deliver_s, queue_delay_s))
+
+    def _arrival_step(self, ledger: LinkLedger, arrival_s: float, send_step: int, in_order: bool) -> int:
+        """Step at which a message arriving at ``arrival_s`` (s) is delivered; updates the link's last arrival.
+
+        The arrival is held back to the latest earlier one of the link when ``in_order``; the delivery is
+        the first step at or after it, and at least the step after the send step.
+        """
+        if in_order and arrival_s < ledger.last_arrival:
+            arrival_s = ledger.last_arrival
+        if arrival_s > ledger.last_arrival:
+            ledger.last_arrival = arrival_s
+        return max(send_step + 1, math.ceil(arrival_s * self._inv_dt - STEP_TOLERANCE))
 
     def _file(self, step: int, delivery: Delivery) -> None:
         bucket = self._pending.get(step)

@@ -51,6 +51,21 @@ def _pid_of(launcher_pid: int, out: Path, name: str) -> int:
     return pid
 
 
+def _kill_9_mid_run(out: Path, name: str, after_s: float, timeout_s: float, *extra: str,
+                    **start: float) -> tuple[subprocess.Popen, str]:
+    """Start a run, SIGKILL its child ``name`` ``after_s`` into the clock, wait for the launcher's end."""
+    proc = _start(out, *extra, **start)
+    try:
+        _wait_clock(proc, out)
+        time.sleep(after_s)
+        os.kill(_pid_of(proc.pid, out, name), signal.SIGKILL)
+        _, err = proc.communicate(timeout=timeout_s)
+    finally:
+        if proc.poll() is None:
+            kill_tree(proc)
+    return proc, err.decode()
+
+
 @pytest.mark.parametrize("clock", ["lockstep", "paced"])
 def test_kill_9_of_the_launcher_leaves_no_child_after_2_s(tmp_path, clock):
     out = tmp_path / clock
@@ -108,16 +123,8 @@ def test_kill_9_of_the_plant_keeps_a_readable_time_series(tmp_path):
 
 def test_kill_9_of_the_link_keeps_the_fate_log(tmp_path):
     out = tmp_path / "link-killed"
-    proc = _start(out, "--no-rrd")
-    try:
-        _wait_clock(proc, out)
-        time.sleep(2.5)
-        os.kill(_pid_of(proc.pid, out, "link"), signal.SIGKILL)
-        _, err = proc.communicate(timeout=120)
-    finally:
-        if proc.poll() is None:
-            kill_tree(proc)
-    assert proc.returncode == 1 and "link" in err.decode()
+    proc, err = _kill_9_mid_run(out, "link", 2.5, 120, "--no-rrd")
+    assert proc.returncode == 1 and "link" in err
     with open(out / "radio.csv", newline="") as fh:
         rows = list(csv.DictReader(fh))
     assert len(rows) > 10 and {r["fate"] for r in rows} <= {"delivered", "dropped", "duplicate"}
@@ -128,16 +135,7 @@ def test_kill_9_of_the_viz_is_reported_and_the_run_goes_on(tmp_path):
     from usvfleet.viz.reader import verify_recording
 
     out = tmp_path / "viz-killed"
-    proc = _start(out, duration=20.0)
-    try:
-        _wait_clock(proc, out)
-        time.sleep(1.5)
-        os.kill(_pid_of(proc.pid, out, "viz"), signal.SIGKILL)
-        _, err = proc.communicate(timeout=240)
-    finally:
-        if proc.poll() is None:
-            kill_tree(proc)
-    err = err.decode()
+    proc, err = _kill_9_mid_run(out, "viz", 1.5, 240, duration=20.0)
     assert proc.returncode == 0, err[-2000:]
     assert "viz process died" in err
     summary = json.loads((out / "summary.json").read_text())
