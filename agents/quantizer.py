@@ -18,6 +18,10 @@ from dataclasses import dataclass, field
 from usvfleet.errors import InvalidInputError
 
 
+REQUEST_ALL = -1
+"""Target of a request addressed to every receiver (:meth:`IndexCodec.encode_request`)."""
+
+
 class CodecError(InvalidInputError):
     """A payload that is not a valid encoding (wrong length, padding, range)."""
 
@@ -142,6 +146,59 @@ class IndexCodec(_Validating):
         if ux >= self.levels or uy >= self.levels:
             raise CodecError(f"index word ({ux}, {uy}) outside [0, {self.levels - 1}]")
         return ux - self.p0, uy - self.p0
+
+    # -------------------------------------------------- requests (spare words of the index pair)
+    # 2 index_bits(P) bits hold (2^b)^2 words, of which only P^2 are index pairs: the others
+    # (63 for P = 31) never occur in an index message, so they can carry a short control message
+    # of the same width. A *request* asks one neighbour to sample and broadcast at once
+    # (``self-triggered-lt`` rule 5); the last spare word is addressed to every receiver and stands
+    # in for the ids that do not fit.
+
+    @property
+    def spare_words(self) -> int:
+        """Words of the index pair's width that are not index pairs ((2^b)^2 - P^2; 63 for P = 31)."""
+        return (1 << (2 * self.bits)) - self.levels ** 2
+
+    def _spare(self, rank: int) -> tuple[int, int]:
+        """The ``rank``-th spare word as ``(ux, uy)``: first ux >= P (any uy), then ux < P, uy >= P."""
+        width = 1 << self.bits
+        high = (width - self.levels) * width
+        if rank < high:
+            return self.levels + rank // width, rank % width
+        rank -= high
+        return rank // (width - self.levels), self.levels + rank % (width - self.levels)
+
+    def _spare_rank(self, ux: int, uy: int) -> int:
+        width = 1 << self.bits
+        if ux >= self.levels:
+            return (ux - self.levels) * width + uy
+        return (width - self.levels) * width + ux * (width - self.levels) + (uy - self.levels)
+
+    def encode_request(self, target: int) -> bytes:
+        """A request addressed to vessel ``target`` (>= 1), or to every receiver (``REQUEST_ALL``)."""
+        if not isinstance(target, int) or isinstance(target, bool) or (target < 1 and target != REQUEST_ALL):
+            raise CodecError(f"request target {target!r} must be a vessel id >= 1")
+        last = self.spare_words - 1
+        rank = last if target == REQUEST_ALL or target - 1 >= last else target - 1
+        ux, uy = self._spare(rank)
+        pad = 8 * self.nbytes - 2 * self.bits
+        return ((((ux << self.bits) | uy)) << pad).to_bytes(self.nbytes, "big")
+
+    def decode_request(self, payload: bytes) -> int | None:
+        """The target of a request (a vessel id, or ``REQUEST_ALL``), or None if ``payload`` is none."""
+        if not isinstance(payload, (bytes, bytearray, memoryview)) or len(payload) != self.nbytes:
+            return None
+        word = int.from_bytes(payload, "big")
+        pad = 8 * self.nbytes - 2 * self.bits
+        if word & ((1 << pad) - 1):
+            return None
+        word >>= pad
+        mask = (1 << self.bits) - 1
+        ux, uy = (word >> self.bits) & mask, word & mask
+        if ux < self.levels and uy < self.levels:
+            return None  # an index pair
+        rank = self._spare_rank(ux, uy)
+        return REQUEST_ALL if rank == self.spare_words - 1 else rank + 1
 
 
 

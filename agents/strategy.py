@@ -15,6 +15,7 @@ Adding a strategy: subclass :class:`Strategy`, implement :meth:`Strategy.sample_
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from typing import Any, ClassVar, Protocol
 
@@ -67,6 +68,7 @@ class Strategy:
     marker: ClassVar[str] = "x"
     raw: ClassVar[bool] = False
     periodic: ClassVar[bool] = False
+    asks: ClassVar[bool] = False  # may send requests (:meth:`requests`) and answers those it receives
 
     @classmethod
     def codec(cls, levels: int) -> IndexCodec | RawCodec:
@@ -99,6 +101,10 @@ class Strategy:
 
     def after_broadcast(self, agent: VesselAgent, t_s: float) -> None:
         """Called after ``agent`` broadcast at ``t_s`` (own value and sums updated)."""
+
+    def requests(self, agent: VesselAgent, t_s: float) -> list[int]:
+        """Neighbours that ``agent`` asks at ``t_s`` to sample and broadcast at once (none by default)."""
+        return []
 
     def leader_interval_s(self, period_s: float, repeat_s: float) -> float:
         """The interval handed to :meth:`leader_sends` (s): the period, or the repeat interval."""
@@ -190,17 +196,53 @@ class LossTolerantSelfTriggered(SelfTriggered):
        or by the neighbour's mean velocity between two relative fixes and the
        own odometry (``"track"``). The leader's index is never replaced (the
        leader repeats it, rule 1). Figures in the README.
+    5. **A neighbour suspected lost is sensed around and asked to re-send**
+       (``communication.lt_request``). Rules 2-4 wait for tau_max_j, but a
+       neighbour that is moving sends every few tenths of a second, and a
+       burst of a few of its messages then leaves the receiver predicting with
+       a wrong velocity for seconds (measured: a vessel 0.9 m off its slot
+       after 2.9 s of a neighbour's lost messages, just under the 3 s limit).
+       So a neighbour silent for longer than ``lt_suspect_factor`` times its
+       latest interval between two received messages (at least
+       ``lt_suspect_floor_s``), plus the link's known delay, is *suspected*:
+       the vessel samples (as rule 2) and sends it a **request**, a spare word
+       of the index pair's width addressed to j
+       (:meth:`~usvfleet.agents.quantizer.IndexCodec.encode_request`; the
+       message size stays the index width). It repeats the request while j
+       stays silent, after ``lt_request_retry_s`` and then at doubling
+       intervals up to j's silence limit, so a partitioned neighbour costs a
+       few requests per silence interval, not one per step; a neighbour found
+       silent by rule 2 is asked the same way. A vessel that receives a
+       request addressed to it samples and broadcasts as soon as tau_min
+       allows. The sender cannot know that its messages are lost; the
+       receiver can, and its request also moves a bursty link's loss chain on.
+       The leader is never asked (it only transmits; it repeats, rule 1).
+    6. **While the leader is silent, sense often** (``lt_blind_sample_s``):
+       a vessel that sees the leader and has heard nothing from it for longer
+       than its silence limit samples at least every ``lt_blind_sample_s``, so
+       its law runs on measured rather than predicted error until the leader
+       is heard again (its index is a reference nobody else can supply).
+       Rules 5 and 6 cost nothing on an ideal link apart from the suspicions
+       raised by a neighbour lengthening its own interval (README: 21.6
+       against 17.2 bit/s per vessel).
     """
 
     name = "self-triggered-lt"
     label = "self-triggered, loss-tolerant (index only)"
     colour = "#9467bd"
     marker = "*"
+    asks = True
 
     def __init__(self) -> None:
         self.cap_s: float | None = None  # current cap on the interval to the next sample (s)
         self.silence_mark_s: dict[int, float] = {}  # per sender: when silence was last acted on (s)
         self.silent: list[int] = []  # senders found silent at this step
+        # rule 5, per silent neighbour: (time of the last request, next request due, retry interval) in s
+        self.asking: dict[int, tuple[float, float, float]] = {}
+        self.suspected: list[int] = []  # neighbours suspected at this step
+        self.rx_seen: dict[int, float] = {}  # per neighbour: its latest reception seen by rule 5 (s)
+        self.rx_gap: dict[int, float] = {}  # per neighbour: interval between its latest two receptions (s)
+        self.suspect_mark: dict[int, float] = {}  # per neighbour: when it was last suspected (s)
 
     def _silent_sender(self, agent, t_s: float) -> bool:
         cfg = agent.cfg
@@ -213,20 +255,50 @@ class LossTolerantSelfTriggered(SelfTriggered):
                 self.silent.append(j)
         return found
 
+    def _suspect_sender(self, agent, t_s: float) -> bool:
+        """Rule 5: a neighbour silent for much longer than its latest interval is suspected lost."""
+        cfg = agent.cfg
+        found = False
+        for j, slack in cfg.sender_slack_s:
+            if j == 0:
+                continue
+            rx = agent.last_rx_s.get(j)
+            if rx is None:
+                continue
+            seen = self.rx_seen.get(j)
+            if seen != rx:
+                if seen is not None:
+                    self.rx_gap[j] = rx - seen
+                self.rx_seen[j] = rx
+            gap = self.rx_gap.get(j)
+            if gap is None or self.suspect_mark.get(j, -math.inf) >= rx:
+                continue
+            if t_s - rx > max(cfg.lt_suspect_factor * gap, cfg.lt_suspect_floor_s) + slack:
+                self.suspect_mark[j] = t_s
+                self.suspected.append(j)
+                found = True
+        return found
+
     def sample_due(self, agent, t_s, psi_rad, changed, sense):
         cfg = agent.cfg
         if self.cap_s is None:
             self.cap_s = cfg.trigger.tau_max_s
         due, _ = super().sample_due(agent, t_s, psi_rad, changed, sense)
         self.silent.clear()
+        self.suspected.clear()
+        suspect = agent.asks and self._suspect_sender(agent, t_s)
         last = agent.last_trigger_s
         if not due and last is not None:
             since = t_s - last
             if since + DUE_EPS_S >= cfg.trigger.tau_min_s:
                 silent = self._silent_sender(agent, t_s)
-                due = silent or since >= self.cap_s - DUE_EPS_S
+                due = silent or suspect or agent.requested or since >= self.cap_s - DUE_EPS_S
+                blind = cfg.lt_blind_sample_s
+                if not due and blind > 0.0 and cfg.sees_leader and since + DUE_EPS_S >= blind:
+                    due = t_s - agent.last_rx_s.get(0, 0.0) > self.leader_silence_s(cfg)  # rule 6
         if not due:
             return False, None
+        agent.requested = False  # any sample answers a pending request
         measurement = sense()
         for j in self.silent:  # communication.lt_stale: what a silent sender's held index becomes
             if cfg.lt_stale == "own" and j != 0:
@@ -244,6 +316,28 @@ class LossTolerantSelfTriggered(SelfTriggered):
             else:
                 self.cap_s = min(cfg.trigger.tau_max_s, self.cap_s * cfg.lt_cap_growth)
         return True, measurement
+
+    @staticmethod
+    def leader_silence_s(cfg) -> float:
+        """The leader's silence limit of this vessel (s); infinite if it does not see the leader."""
+        return dict(cfg.sender_silence_s).get(0, math.inf)
+
+    def requests(self, agent, t_s):
+        cfg = agent.cfg
+        if not agent.asks:
+            return []
+        for j in self.silent + self.suspected:
+            if j != 0 and j not in self.asking:  # the leader is not asked: it repeats (rule 1)
+                self.asking[j] = (t_s, t_s, cfg.lt_request_retry_s)
+        out = []
+        limits = dict(cfg.sender_silence_s)
+        for j, (asked_s, due_s, retry_s) in list(self.asking.items()):
+            if agent.last_rx_s.get(j, -math.inf) > asked_s:  # j was heard since the last request
+                del self.asking[j]
+            elif t_s + DUE_EPS_S >= due_s:
+                out.append(j)
+                self.asking[j] = (t_s, t_s + retry_s, min(2.0 * retry_s, limits[j]))
+        return out
 
     def leader_interval_s(self, period_s, repeat_s):
         return repeat_s

@@ -31,7 +31,7 @@ from typing import Literal
 
 from usvfleet.agents.autopilot import AutopilotParams, SpeedYawAutopilot
 from usvfleet.agents.guidance import FormationGuidance
-from usvfleet.agents.quantizer import CodecError, IndexCodec, RawCodec, quantize_index
+from usvfleet.agents.quantizer import REQUEST_ALL, CodecError, IndexCodec, RawCodec, quantize_index
 from usvfleet.agents.strategy import DUE_EPS_S, make_strategy
 from usvfleet.agents.trigger import SelfTriggerScheduler, TriggerParams
 from usvfleet.plant.kinematics import step_displacement
@@ -68,11 +68,18 @@ class AgentConfig:
     # silence in s that is not yet a loss: tau_max_j or the leader's repeat interval, plus the
     # link's configured delay, jitter and one step), and the tuning of the innovation cap
     sender_silence_s: tuple[tuple[int, float], ...] = ()
+    sender_slack_s: tuple[tuple[int, float], ...] = ()  # per sender: the link's delay + jitter + one step (s)
     lt_innovation_gain: float = 2.0
     lt_tau_floor_s: float = 0.25
     lt_cap_growth: float = 1.5
     # a silent sender's held index: kept, replaced by the own, or by its velocity tracked by relative sensing
     lt_stale: Literal["keep", "own", "track"] = "own"
+    # rule 5: a neighbour suspected lost is asked to re-send; first retry after lt_request_retry_s, then doubling
+    lt_request: bool = False
+    lt_request_retry_s: float = 0.2
+    lt_suspect_factor: float = 3.0  # silence above this x the neighbour's latest interval raises a suspicion (-)
+    lt_suspect_floor_s: float = 0.5  # ... and above this (s)
+    lt_blind_sample_s: float = 0.0  # rule 6: sample at least this often while the leader is silent (s; 0: off)
     observer: Literal["eso", "feedforward", "none"] = "eso"
     autopilot: AutopilotParams | None = None  # None: the plant takes (u_r, r_r) (kinematic model)
     # [switches] lead: "none" (the paper: the vessel settles Delta0 behind its slot) or "velocity" (the
@@ -91,6 +98,7 @@ class StepResult:
     triggered: bool
     index: tuple[int, int] | None  # transmitted index pair (index strategies)
     actuation: tuple[float, float] | None = None  # autopilot output (surge force N, yaw moment N m)
+    requests: tuple[bytes, ...] = ()  # requests to neighbours, broadcast after ``payload`` (self-triggered-lt)
 
     @property
     def plant_command(self) -> tuple[float, float]:
@@ -130,6 +138,12 @@ class VesselAgent:
         self.last_trigger_s: float | None = None
         self.last_rx_s: dict[int, float] = {}  # per sender: time of its last decoded message (s)
         self.malformed = 0
+        # requests (self-triggered-lt rule 5): sent and answered only by a strategy that asks, with
+        # communication.lt_request on; for every other strategy a spare word stays a malformed payload
+        self.asks = cfg.lt_request and self.strategy.asks and not self.raw
+        self.requested = False  # a neighbour asked for a sample
+        self.requests_received = 0
+        self.requests_sent = 0
         self.unknown_sender = 0
         self.messages_sent = 0
         self.bits_sent = 0
@@ -287,7 +301,12 @@ class VesselAgent:
             try:
                 vx, vy = self.codec.decode(payload)
             except CodecError:
-                self.malformed += 1
+                target = self.codec.decode_request(payload) if self.asks else None
+                if target is None:
+                    self.malformed += 1
+                elif target in (cfg.vessel_id, REQUEST_ALL):
+                    self.requested = True
+                    self.requests_received += 1
                 continue
             self.sum_x += vx - self.nbr_x[sender]
             self.sum_y += vy - self.nbr_y[sender]
@@ -335,6 +354,13 @@ class VesselAgent:
             self.trigger_times_s.append(t_s)
             self.last_trigger_s = t_s
             self.strategy.after_broadcast(self, t_s)
+        requests: tuple[bytes, ...] = ()
+        asked = self.strategy.requests(self, t_s)
+        if asked:  # rule 5 of self-triggered-lt: index-width messages, counted with the vessel's bits
+            requests = tuple(self.codec.encode_request(j) for j in asked)
+            self.requests_sent += len(requests)
+            self.messages_sent += len(requests)
+            self.bits_sent += len(requests) * self.codec.info_bits
         # 6. observer. On the kinematic model the commands are the velocities of the next step. On the
         # dynamic model they are only references the hull follows with a lag: fed to the ESO, that lag
         # would count as a disturbance and sigma-hat would push the references into saturation (measured:
@@ -348,7 +374,7 @@ class VesselAgent:
         actuation = None
         if self.autopilot is not None:  # dynamic model: the on-board loops turn (u_r, r_r) into force/moment
             actuation = self.autopilot.step(u_cmd, r_cmd, u_mps, r_radps)
-        return StepResult(u_cmd, r_cmd, payload, due, index, actuation)
+        return StepResult(u_cmd, r_cmd, payload, due, index, actuation, requests)
 
 
 class LeaderBeacon:

@@ -372,6 +372,37 @@ def test_fleet_equals_inprocess_under_impairments(tmp_path):
     assert any("partition" in e["text"] for e in fleet["events"])
 
 
+BURSTY = """
+[network.default]
+loss_model = "gilbert"
+loss = 0.4
+burst_length = 5.0
+"""
+
+
+def test_fleet_equals_inprocess_with_requests_under_bursts(tmp_path):
+    # self-triggered-lt asks neighbours it suspects lost to re-send (a second message in a step)
+    base = S.load("paper").with_overrides(communication={"strategy": "self-triggered-lt"}).to_toml()
+    text = base[: base.index("[network]")] + BURSTY
+    f = tmp_path / "bursty.toml"
+    f.write_text(text)
+    sc = S.load(f).with_overrides(duration_s=8.0)
+    ref = simulate(sc, tmp_path / "inproc")
+    assert sum(ref.summary[str(i)]["requests_sent"] for i in range(1, 6)) > 0
+    out = tmp_path / "fleet"
+    proc = start_run(out, "--scenario", str(f), duration=8.0)
+    code, _, err = finish(proc)
+    assert code == 0, err[-3000:]
+    assert_no_leftovers(proc.pid)
+    fleet = json.loads((out / "summary.json").read_text())
+    assert (out / "radio.csv").read_text() == (tmp_path / "inproc" / "radio.csv").read_text()
+    for i in range(1, 6):
+        for key in ("trigger_times_s", "requests_sent", "requests_received", "bits_sent", "messages_sent"):
+            assert fleet[str(i)][key] == ref.summary[str(i)][key], (i, key)
+    za, zb = np.load(out / "timeseries.npz"), np.load(tmp_path / "inproc" / "timeseries.npz")
+    assert np.array_equal(za["positions"], zb["positions"])
+
+
 def test_net_set_changes_links_of_a_running_fleet(tmp_path):
     out = tmp_path / "ctl"
     proc = start_run(out, duration=600.0)

@@ -102,3 +102,26 @@ def test_raw_codec():
         r.decode(b"\x00" * 15)
     with pytest.raises(CodecError):
         r.decode(r.encode(math.nan, 0.0))
+
+
+@pytest.mark.parametrize("levels", [3, 5, 31, 33, 63])
+def test_requests_use_the_spare_words_of_the_index_pair(levels):
+    from usvfleet.agents.quantizer import REQUEST_ALL
+
+    c = IndexCodec(levels)
+    assert c.spare_words == (1 << c.info_bits) - levels ** 2
+    words = {}
+    for target in range(1, c.spare_words):
+        payload = c.encode_request(target)
+        assert len(payload) == c.nbytes  # the index width: a request is no longer than an index message
+        with pytest.raises(CodecError):
+            c.decode(payload)  # never an index pair
+        words[payload] = c.decode_request(payload)
+    assert len(words) == c.spare_words - 1  # one word per addressable vessel
+    assert list(words.values()) == list(range(1, c.spare_words))
+    assert c.decode_request(c.encode_request(REQUEST_ALL)) == REQUEST_ALL
+    assert c.decode_request(c.encode_request(c.spare_words + 5)) == REQUEST_ALL  # ids that do not fit: everyone
+    assert c.decode_request(c.encode(0, 0)) is None and c.decode_request(b"\x00") is None
+    for bad in (0, -2, True, 1.0):
+        with pytest.raises(CodecError):
+            c.encode_request(bad)

@@ -141,3 +141,70 @@ def test_a_silent_neighbours_held_index_is_replaced(stale: str) -> None:
         agent.replace_held(2, value)
         assert (agent.nbr_x[2], agent.nbr_y[2]) == (10, 0)
     assert (agent.sum_x, agent.sum_y) == (agent.nbr_x[2], agent.nbr_y[2])  # the sums follow
+
+
+def _lt_agent(vessel: int = 1, strategy: str = "self-triggered-lt"):
+    from usvfleet.agents.vessel import VesselAgent
+    from usvfleet.config.builder import vessel_config
+
+    sc = S.load("paper").with_overrides(communication={"strategy": strategy})
+    return VesselAgent(vessel_config(sc, S.resolve(sc), vessel))
+
+
+def _still(agent, t_s: float, inbox=()):
+    from usvfleet.plant.sensors import RelativeMeasurement
+
+    m = RelativeMeasurement(neighbours=tuple((-5.0, 5.0) for _ in agent.cfg.neighbours), leader=(0.0, 0.0))
+    return agent.step(t_s, 0.0, 0.0, 0.0, 0.0, list(inbox), lambda: m)
+
+
+def test_a_request_makes_the_addressed_vessel_sample_and_nobody_else() -> None:
+    asked, other, paper = _lt_agent(), _lt_agent(), _lt_agent(strategy="self-triggered")
+    t = 0.0
+    for a in (asked, other, paper):
+        assert _still(a, t).triggered  # the first step samples
+    t = asked.cfg.trigger.tau_min_s + 0.01
+    to_1, to_3 = asked.codec.encode_request(1), asked.codec.encode_request(3)
+    assert _still(asked, t, [(2, to_1)]).triggered
+    assert not _still(other, t, [(2, to_3)]).triggered  # addressed to vessel 3
+    assert not _still(paper, t, [(2, to_1)]).triggered and paper.malformed == 1  # the paper's scheme: malformed
+    assert asked.requests_received == 1 and other.requests_received == 0 and asked.malformed == 0
+
+
+def test_a_suspected_neighbour_is_asked_again_at_doubling_intervals_until_heard() -> None:
+    a = _lt_agent()  # vessel 1: neighbours 2, 3 and the leader
+    dt = a.cfg.dt_s
+    index_msg = a.codec.encode(0, 0)
+    asked_at = []
+    for k in range(0, 400):
+        t = round(k * dt, 10)
+        inbox = [(3, index_msg), (0, index_msg)] if k % 10 == 0 else []  # 3 and the leader: every 0.1 s
+        if k in (0, 10):
+            inbox.append((2, index_msg))  # neighbour 2: twice 0.1 s apart, then silent ...
+        if k == 300:
+            inbox.append((2, index_msg))  # ... until t = 3 s
+        res = _still(a, t, inbox)
+        for payload in res.requests:
+            assert a.codec.decode_request(payload) == 2
+            asked_at.append(t)
+    slack = dict(a.cfg.sender_slack_s)[2]
+    first = 0.1 + max(a.cfg.lt_suspect_factor * 0.1, a.cfg.lt_suspect_floor_s) + slack
+    assert asked_at and first < asked_at[0] <= first + dt + 1e-9
+    gaps = [round(b - c, 6) for b, c in zip(asked_at[1:], asked_at)]
+    assert gaps[:3] == [0.2, 0.4, 0.8]  # lt_request_retry_s, then doubling ...
+    assert max(asked_at) < 3.0  # ... and no request once it was heard again
+    assert a.requests_sent == len(asked_at) and a.bits_sent >= 10 * len(asked_at)
+
+
+def test_requests_hold_the_formation_through_bursts_where_silence_alone_does_not() -> None:
+    from usvfleet.config import defaults as D
+
+    try:
+        D.set_defaults(communication__lt_request=False, communication__lt_blind_sample_s=0.0)
+        without = _paper("self-triggered-lt", duration_s=40.0, loss=0.4, model="gilbert", seed=1)
+    finally:
+        D.reset_defaults()
+    with_requests = _paper("self-triggered-lt", duration_s=40.0, loss=0.4, model="gilbert", seed=1)
+    assert _late_max_error(with_requests, 20.0) < 0.5 < _late_max_error(without, 20.0)
+    assert sum(with_requests.summary[str(i)]["requests_sent"] for i in range(1, 6)) > 0
+    assert sum(without.summary[str(i)]["requests_sent"] for i in range(1, 6)) == 0

@@ -106,6 +106,11 @@ def simulate(sc: Scenario, out_dir: Path | None = None, *, on_step: StepHook | N
                     positions = _positions_map(truth, lead_xy)
                 for j in nbrs[i]:
                     links.send(t, i, j, res.payload, a.codec.info_bits, positions)
+            for request in res.requests:  # after the index, as the fleet's vessel publishes them
+                if positions is None:
+                    positions = _positions_map(truth, lead_xy)
+                for j in nbrs[i]:
+                    links.send(t, i, j, request, a.codec.info_bits, positions)
         rec.record(k, t, truth, plant.psi, lead_xy, cmds)
         if on_step is not None:
             on_step(k, t, plant, links)
@@ -134,6 +139,8 @@ def fill_vessel_stats(summary: dict[str, Any], fp, agents, leader) -> None:
         s["messages_sent"] = a.messages_sent
         s["bits_sent"] = a.bits_sent
         s["malformed_rx"] = a.malformed
+        s["requests_sent"] = a.requests_sent
+        s["requests_received"] = a.requests_received
         s["tau_min_s"] = fp.vessel(i).tau_min_s
     summary["leader"] = {"messages_sent": leader.messages_sent, "bits_sent": leader.bits_sent}
 

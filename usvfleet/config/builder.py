@@ -34,12 +34,28 @@ def vessel_config(sc: Scenario, fp: FleetParams, vid: int) -> AgentConfig:
         surge_max_mps=sc.actuators.surge_max_mps, yaw_rate_max_radps=sc.actuators.yaw_rate_max_radps,
         hold=sc.switches.hold, rotation=sc.switches.rotation, quantize=sc.switches.quantize,
         strategy=sc.communication.strategy, period_s=sc.communication.period_s,
-        sender_silence_s=sender_silence(sc, fp, vid), lt_innovation_gain=D.get("communication.lt_innovation_gain"),
+        sender_silence_s=sender_silence(sc, fp, vid), sender_slack_s=sender_slack(sc, fp, vid),
+        lt_innovation_gain=D.get("communication.lt_innovation_gain"),
         lt_tau_floor_s=D.get("communication.lt_tau_floor_s"), lt_cap_growth=D.get("communication.lt_cap_growth"),
-        lt_stale=D.get("communication.lt_stale"),
+        lt_stale=D.get("communication.lt_stale"), lt_request=D.get("communication.lt_request"),
+        lt_request_retry_s=D.get("communication.lt_request_retry_s"),
+        lt_suspect_factor=D.get("communication.lt_suspect_factor"),
+        lt_suspect_floor_s=D.get("communication.lt_suspect_floor_s"),
+        lt_blind_sample_s=D.get("communication.lt_blind_sample_s"),
         observer=sc.switches.observer, autopilot=autopilot_params(sc), lead=sc.switches.lead,
         lead_speed_floor_mps=D.get("guidance.lead_speed_floor_mps"),
     )
+
+
+def sender_slack(sc: Scenario, fp: FleetParams, vid: int) -> tuple[tuple[int, float], ...]:
+    """Per sender of vessel ``vid``: the link's configured delay + jitter + one step (s)."""
+    vp = fp.vessel(vid)
+    senders = list(vp.neighbours) + ([0] if vp.sees_leader else [])
+    out = []
+    for j in senders:
+        link = sc.network.params_for(j, vid)
+        out.append((j, float(link["delay_s"]) + float(link["jitter_s"]) + sc.dt_s))
+    return tuple(out)
 
 
 def sender_silence(sc: Scenario, fp: FleetParams, vid: int) -> tuple[tuple[int, float], ...]:

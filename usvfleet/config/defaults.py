@@ -74,6 +74,16 @@ DEFAULTS: dict[str, Any] = {
     # settled formation every vessel moves with the leader; measured best under bursts, README), or by its
     # velocity tracked from two relative fixes and the own odometry ("track")
     "communication.lt_stale": "own",
+    # rule 5: a neighbour silent for longer than lt_suspect_factor x its latest interval (at least
+    # lt_suspect_floor_s) plus the link's delay is suspected lost: the vessel samples and asks it to re-send
+    # (a spare word of the index pair), again after lt_request_retry_s and then doubling intervals
+    "communication.lt_request": True,
+    "communication.lt_suspect_factor": 3.0,  # (-)
+    "communication.lt_suspect_floor_s": 0.5,  # (s)
+    "communication.lt_request_retry_s": 0.2,  # first retry of a request (s)
+    # rule 6: while the leader is silent beyond its limit, a vessel that sees it samples at least this
+    # often (s; 0 turns the rule off)
+    "communication.lt_blind_sample_s": 0.5,
     # link emulator / fleet runtime
     "fleet.router": "tcp/127.0.0.1:0",
     # Zenoh lease (ms) of sessions and routers of a multi-host run (--allow-remote): an outage of the

@@ -74,6 +74,8 @@ class _VesselFinal(_Final):
     bits_sent: int | None = None
     malformed_rx: int | None = None
     rx_received: int | None = None
+    requests_sent: int | None = None
+    requests_received: int | None = None
 
 
 class _LeaderFinal(_Final):
@@ -842,6 +844,8 @@ def build_summary(sc: S.Scenario, out: Path, collector: Collector | None, status
         s["malformed_rx"] = f.get("malformed_rx")
         s["rx_received"] = f.get("rx_received")
         s["radio_silenced"] = f.get("radio_silenced")
+        s["requests_sent"] = f.get("requests_sent")
+        s["requests_received"] = f.get("requests_received")
         s["tau_min_s"] = fp.vessel(i).tau_min_s
         if not f:
             s["lost"] = True  # no final figures: the process died

@@ -31,10 +31,12 @@ step/<i>, i >= 1   ``<Qd4dH`` + deliveries      k, t, u, v, r, psi of vessel i, 
                                                 in the step's delivery order
 step/0             ``<Qd``                      k, t (the leader's clock)
 cmd/<i>, i >= 1    ``<QddI``                    k, u_r, r_r (otter model: tau_X N, tau_N N m), radio tx count
-                                                of vessel i at step k
+                                                of vessel i at step k (at most N: the index and requests)
 cmd/0              ``<QddI``                    k, 0, 0, radio tx count of the leader at step k
 sense/<i>          reply f64 x 2 (n_i + l_i)    body-frame neighbour offsets then the leader's (m)
-radio/tx/<i>       codec bytes                  index pair only; attachment ``<Q`` = step of sending
+radio/tx/<i>       codec bytes                  index pair, or (``self-triggered-lt``) a request: a spare
+                                                word of the same width addressed to one neighbour, sent
+                                                after the index; attachment ``<Q`` = step of sending
 stats/trigger/<i>  ``<Qdii``                    k, t, index x, index y (raw strategy: 0, 0)
 stats/clock        JSON                         ``{"phase": "start" | "stop", "steps": ...}`` (the plant)
 stats/final/<name> JSON                         a process's final figures

@@ -232,9 +232,10 @@ class PlantProcess:
             self.fp.counters.malformed += 1
             return None
         vid = sender_of(key)
-        # a command the plant cannot apply (non-finite values; more than one radio transmission in a
-        # step, which the link emulator would wait for in vain) is counted and dropped like garbage
-        if vid is None or not 0 <= vid <= self.n or not (math.isfinite(u) and math.isfinite(r)) or ntx > 1:
+        # a command the plant cannot apply (non-finite values; more radio transmissions in a step than a
+        # vessel can make -- its index and one request per other vessel -- which the link emulator would
+        # wait for in vain) is counted and dropped like garbage
+        if vid is None or not 0 <= vid <= self.n or not (math.isfinite(u) and math.isfinite(r)) or ntx > self.n:
             self.fp.counters.malformed += 1
             return None
         return k, vid, u, r, ntx

@@ -140,11 +140,14 @@ def run_vessel(fp: FleetProcess, vid: int) -> int:
             print(f"vessel-{vid}: no sensing reply at t = {t:.3f} s (plant stopped); stopping", flush=True)
             break
         ntx = 0
-        if res.payload is not None and faults.radio_silent(vid, k):
-            radio_silenced += 1
-        elif res.payload is not None:
-            pub_tx.put(res.payload, attachment=STEP.pack(k))
-            ntx = 1
+        # the index first, then any requests (self-triggered-lt rule 5), as the in-process runtime sends them
+        outgoing = ([res.payload] if res.payload is not None else []) + list(res.requests)
+        if outgoing and faults.radio_silent(vid, k):
+            radio_silenced += len(outgoing)
+        else:
+            for message in outgoing:
+                pub_tx.put(message, attachment=STEP.pack(k))
+            ntx = len(outgoing)
         if res.triggered:
             ix, iy = res.index if res.index is not None else (0, 0)
             pub_trig.put(TRIGGER.pack(k, t, ix, iy))
@@ -155,6 +158,7 @@ def run_vessel(fp: FleetProcess, vid: int) -> int:
     fp.publish_final({
         "name": fp.name, "vessel": vid, "messages_sent": agent.messages_sent, "bits_sent": agent.bits_sent,
         "malformed_rx": agent.malformed + fp.counters.malformed, "unknown_sender_rx": agent.unknown_sender, "rx_received": rx_received,
+        "requests_sent": agent.requests_sent, "requests_received": agent.requests_received,
         "trigger_times_s": agent.trigger_times_s, "sense_queries": sense_count, "last_step_t_s": last_t,
         "radio_silenced": radio_silenced, "declared_keys": fp.declared_keys,
     })
