@@ -164,8 +164,8 @@ class SelfTriggered(Strategy):
 class LossTolerantSelfTriggered(SelfTriggered):
     """The self-triggered scheme made loss-tolerant with knowledge every vessel already has.
 
-    Three additions to Steps 1-4, all without a byte more per message (the
-    payload stays the index pair):
+    Six additions to Steps 1-4, all without a bit more per message (every
+    payload is the index pair's width):
 
     1. **The leader repeats an unchanged index** every ``[communication]
        repeat_s`` (the paper's leader sends only on a change, so one lost

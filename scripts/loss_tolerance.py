@@ -1,0 +1,66 @@
+"""The loss-tolerance table of the README: the paper's scheme against ``self-triggered-lt`` under loss.
+
+Runs the paper scenario in-process (40 s) for ``self-triggered``, ``self-triggered-lt`` with rules
+1-4 only (``communication.lt_request`` off, ``communication.lt_blind_sample_s`` = 0) and
+``self-triggered-lt`` with its defaults, on ideal links, under 40 % Bernoulli loss and under 40 %
+Gilbert-Elliott loss with a mean burst of 5 messages, over seeds, and prints per cell how many runs
+stay within 0.5 m over the second half ("within"), how many settle (every vessel within 0.5 m over
+the final quarter), the range of the largest error, the mean steady-state RMS error and the
+information bit/s per vessel.
+
+Usage: ``.venv/bin/python scripts/loss_tolerance.py [--jobs 2] [--burst-seeds 40] [--loss-seeds 20]``
+"""
+
+from __future__ import annotations
+
+import argparse
+from concurrent.futures import ProcessPoolExecutor
+
+from usvfleet.config import defaults as D
+from usvfleet.config import scenario as S
+from usvfleet.experiments.metrics import run_metrics_from_recorder
+from usvfleet.inproc import simulate
+
+VARIANTS = (("paper", "self-triggered", {}),
+            ("lt rules 1-4", "self-triggered-lt",
+             {"communication__lt_request": False, "communication__lt_blind_sample_s": 0.0}),
+            ("lt (default)", "self-triggered-lt", {}))
+
+
+def run_one(task: tuple[str, dict, str, int]) -> tuple[float, float, float, float]:
+    """(max error over the second half m, steady-state RMS m, settled 0/1, bit/s per vessel) of one run."""
+    strategy, defaults, model, seed = task
+    D.reset_defaults()  # a pool worker runs several tasks
+    D.set_defaults(**defaults)
+    data = S.load("paper").model_dump(mode="python")
+    data["seed"] = seed
+    data["communication"]["strategy"] = strategy
+    if model != "ideal":
+        data["network"]["default"].update(loss_model=model, loss=0.4)
+        if model == "gilbert":
+            data["network"]["default"]["burst_length"] = 5.0
+    result = simulate(S.validate_data(data))
+    m = run_metrics_from_recorder(result.recorder, result.summary)
+    return m["max_error_ss_m"], m["rms_error_ss_m"], m["converged"], m["info_bits_per_vessel_s"]
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--jobs", type=int, default=2)
+    ap.add_argument("--loss-seeds", type=int, default=20, help="seeds of the Bernoulli cell (0..N-1)")
+    ap.add_argument("--burst-seeds", type=int, default=40, help="seeds of the Gilbert-Elliott cell (0..N-1)")
+    args = ap.parse_args()
+    cells = (("ideal", 1), ("bernoulli", args.loss_seeds), ("gilbert", args.burst_seeds))
+    with ProcessPoolExecutor(args.jobs) as pool:
+        for model, n_seeds in cells:
+            for label, strategy, defaults in VARIANTS:
+                rows = list(pool.map(run_one, [(strategy, defaults, model, s) for s in range(n_seeds)]))
+                worst = [r[0] for r in rows]
+                print(f"{model:9s} {label:13s} within {sum(w <= 0.5 for w in worst)}/{n_seeds} "
+                      f"settle {sum(r[2] > 0 for r in rows)}/{n_seeds}  max {min(worst):.2f}-{max(worst):.2f} m  "
+                      f"RMS {sum(r[1] for r in rows) / n_seeds:.3f} m  {sum(r[3] for r in rows) / n_seeds:.1f} bit/s",
+                      flush=True)
+
+
+if __name__ == "__main__":
+    main()
