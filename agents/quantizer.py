@@ -6,7 +6,43 @@ Public API
 ``dequantize(s, v0, levels)``      value 2 s V0 / P of an index
 ``quantize(m, v0, levels)``        Q_{V0,P}[m] = dequantize(quantize_index(m))
 ``IndexCodec(levels)``             encode/decode an index pair to/from bytes
+``ChangeCodec(levels)``            index changes: 1, 3 or 2 ceil(log2 P) bits per message
+``ChangeEncoder``, ``ChangeDecoder`` the sender's and one receiver's state of the change code
 ``RawCodec()``                     two float64 (the naive, unquantized baseline)
+
+Every codec tells the information bits of one of its payloads (``info_bits_of``):
+constant for the index pair and raw floats, 1, 3 or 10 (P = 31) for the change code.
+
+The change code (``[communication] coding = "change"``)
+-------------------------------------------------------
+A vessel's index pair changes slowly: on the paper fleet a third of the
+self-triggered messages repeat it and another third move it by one level. The
+change code sends, per message,
+
+* 1 bit, "pair unchanged"; the bit is the parity of s_x + s_y, so that a
+  receiver whose held pair has the wrong parity knows it missed a change
+  (every lost change of one level on one axis flips it);
+* 3 bits, a change of at most one level on each axis (the 8 non-zero cases);
+* ``2 index_bits(P)`` bits, the full pair, as the number
+  (s_x + P0) P + (s_y + P0) < P^2. The ``2^(2 b) - P^2`` larger words (63 for
+  P = 31) are spare: :meth:`ChangeCodec.word_pair` is the one place that maps a
+  full word to a pair, and it rejects them (:class:`SpareWordError`).
+
+The message length tells the kind (a radio frame knows its length): a payload is
+the information bits, most significant first, then one end bit ``1``, then zero
+bits to a whole byte, so its information bits are the position of its last set
+bit. The end bit and the padding are framing, never charged and never
+corrupted by the link emulator (it flips only the first ``info_bits`` bits).
+
+A lost change corrupts every later one, so the code resynchronises
+(:class:`ChangeEncoder`, :class:`ChangeDecoder`): the sender sends the full
+pair at its first message, when a change exceeds one level, when its last full
+pair is ``full_interval_s`` old, and when its strategy asks for one (the
+loss-tolerant rules); a receiver marks a sender *unsynchronised* when the
+parity of an unchanged message disagrees with its held pair, when a change
+would leave the quantizer range, or when the sender was silent longer than its
+guaranteed interval (a message was lost), and then ignores changes until the
+next full pair.
 """
 
 from __future__ import annotations
@@ -20,6 +56,10 @@ from usvfleet.errors import InvalidInputError
 
 class CodecError(InvalidInputError):
     """A payload that is not a valid encoding (wrong length, padding, range)."""
+
+
+class SpareWordError(CodecError):
+    """A full-width change-code word >= P^2: not an index pair (the spare codewords, see module doc)."""
 
 
 def quantize_index(m: float, v0: float, levels: int) -> int:
@@ -116,12 +156,14 @@ class IndexCodec(_Validating):
     def p0(self) -> int:
         return (self.levels - 1) // 2
 
+    def info_bits_of(self, payload: bytes) -> int:
+        """Information bits of ``payload``: always :attr:`info_bits`."""
+        return self.info_bits
+
     def encode(self, sx: int, sy: int) -> bytes:
         """Pack an index pair; raises :class:`CodecError` if an index is out of range."""
         p0 = self.p0
-        for name, s in (("x", sx), ("y", sy)):
-            if not isinstance(s, int) or isinstance(s, bool) or not -p0 <= s <= p0:
-                raise CodecError(f"index {name} = {s!r} outside [-{p0}, {p0}]")
+        _check_pair(sx, sy, p0)
         word = ((sx + p0) << self.bits) | (sy + p0)
         pad = 8 * self.nbytes - 2 * self.bits
         return (word << pad).to_bytes(self.nbytes, "big")
@@ -144,6 +186,203 @@ class IndexCodec(_Validating):
         return ux - self.p0, uy - self.p0
 
 
+def _check_pair(sx: int, sy: int, p0: int) -> None:
+    for name, s in (("x", sx), ("y", sy)):
+        if not isinstance(s, int) or isinstance(s, bool) or not -p0 <= s <= p0:
+            raise CodecError(f"index {name} = {s!r} outside [-{p0}, {p0}]")
+
+
+CHANGE_STEPS: tuple[tuple[int, int], ...] = tuple(
+    (dx, dy) for dx in (-1, 0, 1) for dy in (-1, 0, 1) if (dx, dy) != (0, 0))
+"""The changes of at most one level per axis, in the order of their 3-bit codes."""
+
+SAME_BITS = 1
+STEP_BITS = 3
+
+
+@dataclass(frozen=True)
+class ChangeCodec(_Validating):
+    """Stateless part of the change code (module docstring): framing, the three kinds, the full word.
+
+    :meth:`parse` returns ``("same", parity, 0)``, ``("step", dx, dy)`` or
+    ``("full", sx, sy)``; :class:`ChangeDecoder` applies them to a held pair.
+    """
+
+    levels: int
+    full_bits: int = field(init=False)
+
+    def __post_init__(self) -> None:
+        if self.levels < 1 or self.levels % 2 != 1:
+            raise ValueError(f"levels must be odd and >= 1, got {self.levels}")
+        object.__setattr__(self, "full_bits", 2 * index_bits(self.levels))
+
+    @property
+    def p0(self) -> int:
+        return (self.levels - 1) // 2
+
+    @property
+    def info_bits(self) -> int:
+        """The longest message (the full pair): 10 bits for P = 31."""
+        return self.full_bits
+
+    # ----------------------------------------------------------- framing
+    @staticmethod
+    def _frame(word: int, nbits: int) -> bytes:
+        """``nbits`` information bits, the end bit 1, zero padding to whole bytes."""
+        nbytes = (nbits + 8) // 8
+        return (((word << 1) | 1) << (8 * nbytes - nbits - 1)).to_bytes(nbytes, "big")
+
+    def _unframe(self, payload: bytes) -> tuple[int, int]:
+        """``(word, nbits)`` of a framed payload; raises :class:`CodecError` if it is not one."""
+        if not isinstance(payload, (bytes, bytearray, memoryview)):
+            raise CodecError(f"payload must be bytes, got {type(payload).__name__}")
+        data = bytes(payload)
+        if not data or data[-1] == 0:
+            raise CodecError("change-code payload without an end bit in its last byte")
+        value = int.from_bytes(data, "big")
+        pad = (value & -value).bit_length() - 1  # zero bits after the end bit
+        nbits = 8 * len(data) - pad - 1
+        if nbits not in (SAME_BITS, STEP_BITS, self.full_bits) or (nbits + 8) // 8 != len(data):
+            raise CodecError(f"change-code payload of {nbits} information bits in {len(data)} bytes "
+                             f"(expected {SAME_BITS}, {STEP_BITS} or {self.full_bits})")
+        return value >> (pad + 1), nbits
+
+    def info_bits_of(self, payload: bytes) -> int:
+        """Information bits of ``payload`` (1, 3 or :attr:`full_bits`); :class:`CodecError` if malformed."""
+        return self._unframe(payload)[1]
+
+    # ----------------------------------------------------------- the full word
+    def pair_word(self, sx: int, sy: int) -> int:
+        """The full word (s_x + P0) P + (s_y + P0) of an index pair."""
+        _check_pair(sx, sy, self.p0)
+        return (sx + self.p0) * self.levels + (sy + self.p0)
+
+    def word_pair(self, word: int) -> tuple[int, int]:
+        """The index pair of a full word; the spare words >= P^2 raise :class:`SpareWordError`.
+
+        This is the only place where a full word becomes a pair: a control message on the
+        spare words is to be recognised here.
+        """
+        if word >= self.levels * self.levels:
+            raise SpareWordError(f"full word {word} >= P^2 = {self.levels * self.levels} is a spare codeword")
+        ux, uy = divmod(word, self.levels)
+        return ux - self.p0, uy - self.p0
+
+    # ----------------------------------------------------------- messages
+    def encode_full(self, sx: int, sy: int) -> bytes:
+        return self._frame(self.pair_word(sx, sy), self.full_bits)
+
+    def encode_step(self, dx: int, dy: int) -> bytes:
+        try:
+            code = CHANGE_STEPS.index((dx, dy))
+        except ValueError:
+            raise CodecError(f"change ({dx!r}, {dy!r}) is not of at most one level per axis") from None
+        return self._frame(code, STEP_BITS)
+
+    def encode_same(self, sx: int, sy: int) -> bytes:
+        _check_pair(sx, sy, self.p0)
+        return self._frame((sx + sy) & 1, SAME_BITS)
+
+    def parse(self, payload: bytes) -> tuple[str, int, int]:
+        """``("same", parity, 0)``, ``("step", dx, dy)`` or ``("full", sx, sy)``; :class:`CodecError` if malformed."""
+        word, nbits = self._unframe(payload)
+        if nbits == SAME_BITS:
+            return "same", word, 0
+        if nbits == STEP_BITS:
+            return ("step", *CHANGE_STEPS[word])
+        return ("full", *self.word_pair(word))
+
+    decode = parse
+
+
+class ChangeEncoder:
+    """The sender's side of the change code: which message carries the next index pair.
+
+    Parameters
+    ----------
+    codec : ChangeCodec
+    full_interval_s : float
+        A full pair at least this often (s; ``inf``: only when a change needs one).
+    """
+
+    def __init__(self, codec: ChangeCodec, full_interval_s: float) -> None:
+        self.codec = codec
+        self.full_interval_s = full_interval_s
+        self.last: tuple[int, int] | None = None
+        self.last_full_s: float | None = None
+        self.fulls = 0  # full pairs sent
+
+    def encode(self, value: tuple[int, int], t_s: float, full: bool = False) -> bytes:
+        """The payload carrying ``value`` at ``t_s``; ``full`` asks for the full pair."""
+        sx, sy = value
+        last = self.last
+        if (not full and last is not None and self.last_full_s is not None
+                and t_s - self.last_full_s < self.full_interval_s - 1e-9):
+            dx, dy = sx - last[0], sy - last[1]
+            if dx == 0 and dy == 0:
+                payload = self.codec.encode_same(sx, sy)
+            elif abs(dx) <= 1 and abs(dy) <= 1:
+                payload = self.codec.encode_step(dx, dy)
+            else:
+                full = True
+        else:
+            full = True
+        if full:
+            payload = self.codec.encode_full(sx, sy)
+            self.last_full_s = t_s
+            self.fulls += 1
+        self.last = (sx, sy)
+        return payload
+
+
+class ChangeDecoder:
+    """One receiver's state of one sender's change code: the held pair and whether it is trusted.
+
+    A decoder starts unsynchronised (nothing held) and is synchronised by a full pair.
+    """
+
+    def __init__(self, codec: ChangeCodec) -> None:
+        self.codec = codec
+        self.held: tuple[int, int] | None = None
+        self.synced = False
+        self.desyncs = 0  # times the sender was found unsynchronised (parity, range, gap)
+        self.ignored = 0  # changes and unchanged messages ignored while unsynchronised
+
+    def lose_sync(self) -> None:
+        """Mark the sender unsynchronised (a message was lost or corrupted)."""
+        if self.synced:
+            self.desyncs += 1
+        self.synced = False
+
+    def decode(self, payload: bytes) -> tuple[int, int] | None:
+        """The sender's index pair after ``payload``, or None if it cannot be trusted.
+
+        Raises :class:`CodecError` on a malformed payload, and on a change that leaves the
+        quantizer range (then the sender is also marked unsynchronised).
+        """
+        kind, a, b = self.codec.parse(payload)
+        if kind == "full":
+            self.held = (a, b)
+            self.synced = True
+            return self.held
+        if not self.synced or self.held is None:
+            self.ignored += 1
+            return None
+        sx, sy = self.held
+        if kind == "same":
+            if (sx + sy) & 1 != a:
+                self.lose_sync()
+                self.ignored += 1
+                return None
+            return self.held
+        p0 = self.codec.p0
+        nx, ny = sx + a, sy + b
+        if not (-p0 <= nx <= p0 and -p0 <= ny <= p0):
+            self.lose_sync()
+            raise CodecError(f"change ({a}, {b}) takes the held pair {self.held} outside [-{p0}, {p0}]")
+        self.held = (nx, ny)
+        return self.held
+
 
 _RAW = struct.Struct("<dd")
 
@@ -154,6 +393,10 @@ class RawCodec(_Validating):
 
     info_bits: int = 128
     nbytes: int = 16
+
+    def info_bits_of(self, payload: bytes) -> int:
+        """Information bits of ``payload``: always 128."""
+        return self.info_bits
 
     def encode(self, vx: float, vy: float) -> bytes:
         return _RAW.pack(vx, vy)

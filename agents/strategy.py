@@ -18,7 +18,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from typing import Any, ClassVar, Protocol
 
-from usvfleet.agents.quantizer import IndexCodec, RawCodec
+from usvfleet.agents.quantizer import ChangeCodec, IndexCodec, RawCodec
 from usvfleet.plant.sensors import RelativeMeasurement
 
 # Trigger instants are on the step grid; a candidate within this of a step is due there.
@@ -38,6 +38,7 @@ class VesselAgent(Protocol):
     last_rx_s: dict[int, float]  # per sender: time of the last decoded message (s)
 
     def due(self, t: float) -> bool: ...
+    def replace_held(self, sender: int, value: tuple[float, float] | None = None) -> None: ...
     def slopes(self) -> tuple[float, float]: ...
     def error_from(self, m: RelativeMeasurement, psi: float) -> tuple[float, float]: ...
 
@@ -59,6 +60,13 @@ class Strategy:
     periodic : bool
         Broadcasts every ``[communication] period_s``; the virtual leader then
         broadcasts at the same period, otherwise whenever its index changes.
+
+    Attributes
+    ----------
+    full_requested : bool
+        Set by :meth:`sample_due` when the broadcast of this step should carry
+        the full index pair under ``[communication] coding = "change"`` (a
+        resynchronisation the strategy knows is due).
     """
 
     name: ClassVar[str]
@@ -67,11 +75,21 @@ class Strategy:
     marker: ClassVar[str] = "x"
     raw: ClassVar[bool] = False
     periodic: ClassVar[bool] = False
+    full_requested: bool = False
 
     @classmethod
-    def codec(cls, levels: int) -> IndexCodec | RawCodec:
-        """The message codec (index pair for ``levels`` quantizer levels, or raw floats)."""
-        return RawCodec() if cls.raw else IndexCodec(levels)
+    def codec(cls, levels: int, coding: str = "index") -> IndexCodec | ChangeCodec | RawCodec:
+        """The message codec: raw floats, or the index pair for ``levels`` levels coded as ``coding``."""
+        if cls.raw:
+            return RawCodec()
+        return ChangeCodec(levels) if coding == "change" else IndexCodec(levels)
+
+    def on_unsynced(self, agent: VesselAgent, sender: int) -> None:
+        """Called when ``agent`` finds ``sender``'s change code unsynchronised (its held index is stale)."""
+
+    def leader_full(self, value: tuple, last: tuple | None) -> bool:
+        """Whether the leader's broadcast of ``value`` is a resynchronisation (the full pair, change code)."""
+        return False
 
     def sample_due(self, agent: VesselAgent, t_s: float, psi_rad: float, changed: bool,
                    sense: Sense) -> tuple[bool, RelativeMeasurement | None]:
@@ -103,6 +121,10 @@ class Strategy:
     def leader_interval_s(self, period_s: float, repeat_s: float) -> float:
         """The interval handed to :meth:`leader_sends` (s): the period, or the repeat interval."""
         return period_s
+
+    def leader_guaranteed_s(self, period_s: float, repeat_s: float) -> float:
+        """The longest interval between two leader broadcasts (s): the period, or inf (on a change only)."""
+        return period_s if self.periodic else float("inf")
 
     def leader_sends(self, last_sent_s: float | None, t_s: float, value: tuple, last: tuple | None,
                      period_s: float) -> bool:
@@ -190,6 +212,11 @@ class LossTolerantSelfTriggered(SelfTriggered):
        or by the neighbour's mean velocity between two relative fixes and the
        own odometry (``"track"``). The leader's index is never replaced (the
        leader repeats it, rule 1). Figures in the README.
+
+    Under ``[communication] coding = "change"`` the loss evidence of rules 1-3
+    also resynchronises the code: the leader's repeat, a sample made early by
+    silence or by the cap, and a sample with a large innovation carry the full
+    index pair (:attr:`Strategy.full_requested`).
     """
 
     name = "self-triggered-lt"
@@ -219,12 +246,14 @@ class LossTolerantSelfTriggered(SelfTriggered):
             self.cap_s = cfg.trigger.tau_max_s
         due, _ = super().sample_due(agent, t_s, psi_rad, changed, sense)
         self.silent.clear()
+        self.full_requested = False
         last = agent.last_trigger_s
         if not due and last is not None:
             since = t_s - last
             if since + DUE_EPS_S >= cfg.trigger.tau_min_s:
                 silent = self._silent_sender(agent, t_s)
                 due = silent or since >= self.cap_s - DUE_EPS_S
+                self.full_requested = due
         if not due:
             return False, None
         measurement = sense()
@@ -241,15 +270,26 @@ class LossTolerantSelfTriggered(SelfTriggered):
             innovation = max(abs(ex - agent.se[0]), abs(ey - agent.se[1]))
             if innovation > cfg.lt_innovation_gain * cfg.trigger.band(t_s):
                 self.cap_s = max(cfg.lt_tau_floor_s, 0.5 * min(self.cap_s, t_s - last))
+                self.full_requested = True
             else:
                 self.cap_s = min(cfg.trigger.tau_max_s, self.cap_s * cfg.lt_cap_growth)
         return True, measurement
 
+    def on_unsynced(self, agent, sender):
+        if agent.cfg.lt_stale == "own" and sender != 0:  # rule 4 while the change code is unsynchronised
+            agent.replace_held(sender)
+
     def leader_interval_s(self, period_s, repeat_s):
+        return repeat_s
+
+    def leader_guaranteed_s(self, period_s, repeat_s):
         return repeat_s
 
     def leader_sends(self, last_sent_s, t_s, value, last, period_s):
         return value != last or (last_sent_s is not None and t_s - last_sent_s >= period_s - DUE_EPS_S)
+
+    def leader_full(self, value, last):
+        return value == last  # the repeat exists to resynchronise
 
 
 @register

@@ -14,7 +14,9 @@ runtime calls :meth:`VesselAgent.step` with
 Order inside a step at time t (all switches of algorithm.md honoured):
 
 1. dead-reckon the sampled error over the last step (``hold = predict``);
-2. decode received indices (malformed payloads are counted and dropped);
+2. decode received indices (malformed payloads are counted and dropped; under the
+   change code, a sender found unsynchronised has its changes ignored until its
+   next full pair, see :mod:`usvfleet.agents.quantizer`);
 3. if the candidate time is due, or messages moved it to now: sample, quantize
    the own velocity (``quantize = before``: the velocity before the control reacts);
 4. guidance law on the current error estimate;
@@ -31,7 +33,15 @@ from typing import Literal
 
 from usvfleet.agents.autopilot import AutopilotParams, SpeedYawAutopilot
 from usvfleet.agents.guidance import FormationGuidance
-from usvfleet.agents.quantizer import CodecError, IndexCodec, RawCodec, quantize_index
+from usvfleet.agents.quantizer import (
+    ChangeCodec,
+    ChangeDecoder,
+    ChangeEncoder,
+    CodecError,
+    IndexCodec,
+    RawCodec,
+    quantize_index,
+)
 from usvfleet.agents.strategy import DUE_EPS_S, make_strategy
 from usvfleet.agents.trigger import SelfTriggerScheduler, TriggerParams
 from usvfleet.plant.kinematics import step_displacement
@@ -64,9 +74,19 @@ class AgentConfig:
     quantize: Literal["before", "after"] = "before"
     strategy: str = "self-triggered"  # a name in usvfleet.agents.strategy.STRATEGIES
     period_s: float = 0.1
-    # loss-tolerant self-triggering (strategy "self-triggered-lt"): per sender (id, longest
-    # silence in s that is not yet a loss: tau_max_j or the leader's repeat interval, plus the
-    # link's configured delay, jitter and one step), and the tuning of the innovation cap
+    # message coding of the index pair: "index" (the pair) or "change" (index changes, quantizer.py)
+    coding: Literal["index", "change"] = "index"
+    change_full_s: float = float("inf")  # change code: a full pair at least this often (s)
+    # change code: a sender found unsynchronised has its changes ignored until its next full pair
+    # ("ignore"), or they are applied anyway ("apply": no receiver-side detection)
+    change_unsynced: Literal["ignore", "apply"] = "ignore"
+    # change code: after any evidence of loss on its own receptions (a sender found unsynchronised) the
+    # vessel sends only full pairs for this long (s): the radio it hears is the radio its neighbours hear
+    change_fallback_s: float = 0.0
+    # per sender (id, longest silence in s that is not yet a loss: its guaranteed interval -- tau_max_j,
+    # the period, the leader's repeat interval, or inf -- plus the link's configured delay, jitter and one
+    # step): the silence rule of "self-triggered-lt" and the gap check of the change code; and the
+    # tuning of the innovation cap
     sender_silence_s: tuple[tuple[int, float], ...] = ()
     lt_innovation_gain: float = 2.0
     lt_tau_floor_s: float = 0.25
@@ -107,7 +127,7 @@ class VesselAgent:
         self.cfg = cfg
         self.strategy = make_strategy(cfg.strategy)
         self.raw = self.strategy.raw
-        self.codec: IndexCodec | RawCodec = self.strategy.codec(cfg.levels)
+        self.codec: IndexCodec | ChangeCodec | RawCodec = self.strategy.codec(cfg.levels, cfg.coding)
         self.q = 2.0 * cfg.v0_mps / cfg.levels  # quantization step (m/s)
         self.guidance = FormationGuidance(cfg.degree, cfg.delta0_m, cfg.gain, cfg.beta, cfg.eso_p1, cfg.eso_p2,
                                           cfg.dt_s, cfg.surge_max_mps, cfg.yaw_rate_max_radps, cfg.rotation,
@@ -116,6 +136,14 @@ class VesselAgent:
         self.scheduler = SelfTriggerScheduler(cfg.trigger)
         senders = list(cfg.neighbours) + ([0] if cfg.sees_leader else [])
         self.senders = frozenset(senders)
+        # change code: the own encoder, one decoder per sender, and each sender's gap limit (s)
+        self.encoder: ChangeEncoder | None = None
+        self.decoders: dict[int, ChangeDecoder] = {}
+        if isinstance(self.codec, ChangeCodec):
+            self.encoder = ChangeEncoder(self.codec, cfg.change_full_s)
+            self.decoders = {j: ChangeDecoder(self.codec) for j in senders}
+        self.gap_limit_s = dict(cfg.sender_silence_s)
+        self.loss_seen_s: float | None = None  # change code: when a sender was last found unsynchronised (s)
         # neighbour values: integer indices (index strategies) or floats (raw), per axis
         self.nbr_x: dict[int, float] = {j: 0 for j in senders}
         self.nbr_y: dict[int, float] = {j: 0 for j in senders}
@@ -259,6 +287,41 @@ class VesselAgent:
             k2 -= r_radps * z1
         return k1, k2
 
+    def _decode(self, sender: int, payload: bytes, t_s: float) -> tuple[float, float] | None:
+        """The sender's value after ``payload`` (None: nothing to apply); raises :class:`CodecError`."""
+        decoder = self.decoders.get(sender)
+        if decoder is None:
+            return self.codec.decode(payload)
+        if self.cfg.change_unsynced == "apply":
+            decoder.synced = decoder.held is not None
+            return decoder.decode(payload)
+        lost = decoder.desyncs
+        last = self.last_rx_s.get(sender)
+        if last is not None and t_s - last > self.gap_limit_s.get(sender, float("inf")):
+            decoder.lose_sync()  # silent longer than its guaranteed interval: a message was lost
+        try:
+            value = decoder.decode(payload)
+        finally:
+            if decoder.desyncs > lost:
+                self.loss_seen_s = t_s
+                self.strategy.on_unsynced(self, sender)
+        return value
+
+    def _encode(self, own: tuple, t_s: float) -> bytes:
+        if self.encoder is None:
+            return self.codec.encode(*own)
+        full = self.strategy.full_requested or (
+            self.loss_seen_s is not None and t_s - self.loss_seen_s < self.cfg.change_fallback_s - DUE_EPS_S)
+        return self.encoder.encode((int(own[0]), int(own[1])), t_s, full)
+
+    def change_stats(self) -> dict[str, int]:
+        """Change-code counters (empty under the index code): full pairs sent, desynchronisations, ignored."""
+        if self.encoder is None:
+            return {}
+        return {"change_full_sent": self.encoder.fulls,
+                "change_desyncs_rx": sum(d.desyncs for d in self.decoders.values()),
+                "change_ignored_rx": sum(d.ignored for d in self.decoders.values())}
+
     def due(self, t: float) -> bool:
         """Whether the scheduler's candidate time has come at ``t`` (s)."""
         return t >= self.scheduler.deadline_s - DUE_EPS_S
@@ -285,10 +348,14 @@ class VesselAgent:
                 self.unknown_sender += 1
                 continue
             try:
-                vx, vy = self.codec.decode(payload)
+                value = self._decode(sender, payload, t_s)
             except CodecError:
                 self.malformed += 1
                 continue
+            if value is None:  # change code, sender unsynchronised: alive, but nothing to apply
+                self.last_rx_s[sender] = t_s
+                continue
+            vx, vy = value
             self.sum_x += vx - self.nbr_x[sender]
             self.sum_y += vy - self.nbr_y[sender]
             self.nbr_x[sender], self.nbr_y[sender] = vx, vy
@@ -327,11 +394,11 @@ class VesselAgent:
             if own is None:
                 own = self._own_value(u_cmd, v_mps, psi_rad)
             self.own_x, self.own_y = own
-            payload = self.codec.encode(*own)
+            payload = self._encode(own, t_s)
             if not self.raw:
                 index = (int(own[0]), int(own[1]))
             self.messages_sent += 1
-            self.bits_sent += self.codec.info_bits
+            self.bits_sent += self.codec.info_bits_of(payload)
             self.trigger_times_s.append(t_s)
             self.last_trigger_s = t_s
             self.strategy.after_broadcast(self, t_s)
@@ -359,13 +426,14 @@ class LeaderBeacon:
     """
 
     def __init__(self, v0_mps: float, levels: int, strategy: str = "self-triggered", period_s: float = 0.1,
-                 repeat_s: float = 1.0) -> None:
+                 repeat_s: float = 1.0, coding: str = "index", change_full_s: float = float("inf")) -> None:
         self.v0 = v0_mps
         self.levels = levels
         self.strategy = make_strategy(strategy)
         self.raw = self.strategy.raw
         self.period_s = self.strategy.leader_interval_s(period_s, repeat_s)
-        self.codec: IndexCodec | RawCodec = self.strategy.codec(levels)
+        self.codec: IndexCodec | ChangeCodec | RawCodec = self.strategy.codec(levels, coding)
+        self.encoder = ChangeEncoder(self.codec, change_full_s) if isinstance(self.codec, ChangeCodec) else None
         self.last: tuple | None = None
         self.last_sent_s: float | None = None
         self.messages_sent = 0
@@ -379,9 +447,13 @@ class LeaderBeacon:
             value = (quantize_index(vx_mps, self.v0, self.levels), quantize_index(vy_mps, self.v0, self.levels))
         if not self.strategy.leader_sends(self.last_sent_s, t_s, value, self.last, self.period_s):
             return None
+        if self.encoder is None:
+            payload = self.codec.encode(*value)
+        else:
+            payload = self.encoder.encode(value, t_s, self.strategy.leader_full(value, self.last))
         self.last = value
         self.last_sent_s = t_s
         self.messages_sent += 1
-        self.bits_sent += self.codec.info_bits
-        return self.codec.encode(*value)
+        self.bits_sent += self.codec.info_bits_of(payload)
+        return payload
 

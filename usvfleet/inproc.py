@@ -91,7 +91,7 @@ def simulate(sc: Scenario, out_dir: Path | None = None, *, on_step: StepHook | N
         if payload is not None:
             positions = _positions_map(truth, lead_xy)
             for j in leader_dsts:
-                links.send(t, 0, j, payload, leader.codec.info_bits, positions)
+                links.send(t, 0, j, payload, leader.codec.info_bits_of(payload), positions)
         for a in agents:
             i = a.cfg.vessel_id
             ob = plant.onboard(i)
@@ -104,8 +104,9 @@ def simulate(sc: Scenario, out_dir: Path | None = None, *, on_step: StepHook | N
             if res.payload is not None:
                 if positions is None:
                     positions = _positions_map(truth, lead_xy)
+                bits = a.codec.info_bits_of(res.payload)  # per message: 1, 3 or 10 under the change code
                 for j in nbrs[i]:
-                    links.send(t, i, j, res.payload, a.codec.info_bits, positions)
+                    links.send(t, i, j, res.payload, bits, positions)
         rec.record(k, t, truth, plant.psi, lead_xy, cmds)
         if on_step is not None:
             on_step(k, t, plant, links)
@@ -135,6 +136,7 @@ def fill_vessel_stats(summary: dict[str, Any], fp, agents, leader) -> None:
         s["bits_sent"] = a.bits_sent
         s["malformed_rx"] = a.malformed
         s["tau_min_s"] = fp.vessel(i).tau_min_s
+        s.update(a.change_stats())
     summary["leader"] = {"messages_sent": leader.messages_sent, "bits_sent": leader.bits_sent}
 
 

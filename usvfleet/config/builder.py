@@ -10,6 +10,7 @@ from __future__ import annotations
 from collections.abc import Callable, Sequence
 
 from usvfleet.agents.autopilot import AutopilotParams
+from usvfleet.agents.strategy import make_strategy
 from usvfleet.agents.trigger import TriggerParams
 from usvfleet.agents.vessel import AgentConfig, LeaderBeacon, VesselAgent
 from usvfleet.config import defaults as D
@@ -34,6 +35,9 @@ def vessel_config(sc: Scenario, fp: FleetParams, vid: int) -> AgentConfig:
         surge_max_mps=sc.actuators.surge_max_mps, yaw_rate_max_radps=sc.actuators.yaw_rate_max_radps,
         hold=sc.switches.hold, rotation=sc.switches.rotation, quantize=sc.switches.quantize,
         strategy=sc.communication.strategy, period_s=sc.communication.period_s,
+        coding=sc.communication.coding, change_full_s=D.get("communication.change_full_s"),
+        change_unsynced=D.get("communication.change_unsynced"),
+        change_fallback_s=D.get("communication.change_fallback_s"),
         sender_silence_s=sender_silence(sc, fp, vid), lt_innovation_gain=D.get("communication.lt_innovation_gain"),
         lt_tau_floor_s=D.get("communication.lt_tau_floor_s"), lt_cap_growth=D.get("communication.lt_cap_growth"),
         lt_stale=D.get("communication.lt_stale"),
@@ -45,16 +49,23 @@ def vessel_config(sc: Scenario, fp: FleetParams, vid: int) -> AgentConfig:
 def sender_silence(sc: Scenario, fp: FleetParams, vid: int) -> tuple[tuple[int, float], ...]:
     """Per sender of vessel ``vid``: the longest silence (s) that does not yet reveal a lost message.
 
-    A neighbour j transmits at least once per tau_max_j, the leader (strategy
-    ``self-triggered-lt``) once per ``repeat_s``; add the link's configured delay
-    and jitter (its known delay) and one step, as messages arrive at step boundaries.
+    A neighbour j transmits at least once per tau_max_j (once per ``period_s`` under a
+    periodic strategy), the leader once per ``repeat_s`` (strategy ``self-triggered-lt``),
+    per ``period_s`` (periodic strategies) or with no guarantee (inf: it sends on a change);
+    add the link's configured delay and jitter (its known delay) and one step, as messages
+    arrive at step boundaries.
     """
     vp = fp.vessel(vid)
     out = []
     senders = list(vp.neighbours) + ([0] if vp.sees_leader else [])
+    strategy = make_strategy(sc.communication.strategy)
+    leader_s = strategy.leader_guaranteed_s(sc.communication.period_s, sc.communication.repeat_s)
     for j in senders:
         link = sc.network.params_for(j, vid)
-        interval = sc.communication.repeat_s if j == 0 else fp.vessel(j).tau_max_s
+        if j == 0:
+            interval = leader_s
+        else:
+            interval = sc.communication.period_s if strategy.periodic else fp.vessel(j).tau_max_s
         out.append((j, interval + float(link["delay_s"]) + float(link["jitter_s"]) + sc.dt_s))
     return tuple(out)
 
@@ -107,7 +118,7 @@ def build_agent(sc: Scenario, vid: int, fp: FleetParams | None = None) -> Vessel
 
 def build_leader(sc: Scenario) -> LeaderBeacon:
     return LeaderBeacon(sc.quantizer.v0_mps, sc.quantizer.levels, sc.communication.strategy, sc.communication.period_s,
-                        sc.communication.repeat_s)
+                        sc.communication.repeat_s, sc.communication.coding, D.get("communication.change_full_s"))
 
 
 def leader_path(cfg: LeaderConfig) -> LeaderPath:

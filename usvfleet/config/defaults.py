@@ -74,6 +74,16 @@ DEFAULTS: dict[str, Any] = {
     # settled formation every vessel moves with the leader; measured best under bursts, README), or by its
     # velocity tracked from two relative fixes and the own odometry ("track")
     "communication.lt_stale": "own",
+    # change code ([communication] coding = "change", usvfleet/agents/quantizer.py): every sender sends
+    # the full index pair at least this often (s), so that a receiver that lost a change resynchronises
+    "communication.change_full_s": 3.0,
+    # a receiver that finds a sender unsynchronised (parity of an unchanged message, a change out of
+    # range, silence longer than the sender's guaranteed interval) ignores its changes until the next
+    # full pair ("ignore"), or applies them anyway ("apply": no receiver-side detection)
+    "communication.change_unsynced": "ignore",
+    # after a vessel finds a sender unsynchronised it sends only full pairs for this long (s; 0 = never):
+    # loss on the links it hears is evidence of loss on the links it sends on
+    "communication.change_fallback_s": 10.0,
     # link emulator / fleet runtime
     "fleet.router": "tcp/127.0.0.1:0",
     # Zenoh lease (ms) of sessions and routers of a multi-host run (--allow-remote): an outage of the

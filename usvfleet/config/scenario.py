@@ -36,7 +36,7 @@ from pydantic import (
 )
 
 from usvfleet.agents import graph
-from usvfleet.agents.strategy import STRATEGY_NAMES
+from usvfleet.agents.strategy import STRATEGIES, STRATEGY_NAMES
 from usvfleet.agents.trigger import tau_min_bound
 from usvfleet.config import defaults as D
 from usvfleet.config.faults import FaultsConfig
@@ -192,6 +192,16 @@ class CommunicationConfig(_Strict):
     repeat_s: Annotated[float, Field(gt=0, le=60, allow_inf_nan=False)] = Field(
         D.get("communication.repeat_s"),
         description="self-triggered-lt: the leader repeats an unchanged index after this long (s)")
+    coding: Literal["index", "change"] = Field(
+        "index", description="message coding of the index strategies: the index pair, or index changes "
+                             "(1, 3 or 10 bits for P = 31; usvfleet/agents/quantizer.py)")
+
+    @model_validator(mode="after")
+    def _check_coding(self) -> "CommunicationConfig":
+        if self.coding == "change" and STRATEGIES[self.strategy].raw:
+            raise ValueError(f"communication.coding: \"change\" codes quantizer indices; strategy "
+                             f"{self.strategy!r} sends raw float64 (use coding = \"index\")")
+        return self
 
 
 # --------------------------------------------------------------------------

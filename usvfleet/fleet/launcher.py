@@ -843,6 +843,9 @@ def build_summary(sc: S.Scenario, out: Path, collector: Collector | None, status
         s["rx_received"] = f.get("rx_received")
         s["radio_silenced"] = f.get("radio_silenced")
         s["tau_min_s"] = fp.vessel(i).tau_min_s
+        for key in ("change_full_sent", "change_desyncs_rx", "change_ignored_rx"):  # change code only
+            if key in f:
+                s[key] = f[key]
         if not f:
             s["lost"] = True  # no final figures: the process died
     lf = finals.get("leader", {})

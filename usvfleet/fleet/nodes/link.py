@@ -38,6 +38,7 @@ import argparse
 import json
 import time
 
+from usvfleet.agents.quantizer import CodecError
 from usvfleet.config import defaults
 from usvfleet.config.builder import build_agent, build_link_model, radio_links
 from usvfleet.fleet.node import FleetProcess, add_process_args, run_main
@@ -77,13 +78,12 @@ class LinkProcess:
         self.dsts: dict[int, list[int]] = {}
         for s, d in self.links:
             self.dsts.setdefault(s, []).append(d)
-        codec = build_agent(sc, 1, params).codec
-        self.info_bits = codec.info_bits
-        self.model = build_link_model(sc, self.links, validate=codec.is_valid)
+        self.codec = build_agent(sc, 1, params).codec
+        self.model = build_link_model(sc, self.links, validate=self.codec.is_valid)
         self.pub_step = [fp.publisher(fp.keys.step(i)) for i in range(self.n + 1)]  # 0: the leader
         self.pub_stats = fp.publisher(fp.keys.stats("link"))
         self.transport = {"tx_malformed": 0, "tx_unknown_sender": 0, "tx_late": 0, "tx_received": 0,
-                          "rx_published": 0}
+                          "rx_published": 0, "tx_unframed": 0}
         self.events: list[dict] = []
         self.fate_log = FateLogWriter(fp.run_dir / "radio.csv")  # appended as fates are decided
         self.checkpoint = Periodic()
@@ -218,8 +218,13 @@ class LinkProcess:
         t_send = ks * self.dt
         pos = self.positions.get(ks) or self.positions[max(self.positions)]
         for src, data in sorted(sends, key=lambda e: e[0]):
+            try:  # the information bits of this message (1, 3 or 10 under the change code)
+                bits = self.codec.info_bits_of(data)
+            except CodecError:
+                self.transport["tx_unframed"] += 1  # not a message of the run's codec: never on the air
+                continue
             for dst in self.dsts[src]:
-                self.model.send(t_send, src, dst, data, self.info_bits, pos)
+                self.model.send(t_send, src, dst, data, bits, pos)
 
     def _serve(self, tick) -> None:
         """Hand the transmissions of the steps before ``tick.k`` to the model, then publish step ``tick.k``."""

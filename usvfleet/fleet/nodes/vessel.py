@@ -8,9 +8,10 @@ A vessel process runs one :class:`agents.vessel.VesselAgent`. It subscribes to
 deliveries addressed to it, from the link emulator) and queries ``sense/<i>``
 at its trigger instants: it never sees an absolute position (GPS-denied by
 construction; the declared keys are published in its final statistics so that
-tests can check them). Its only radio output is the bit-packed index pair on
-``radio/tx/<i>``, which the link emulator forwards; it is published before the
-command ``cmd/<i>``, which carries the count.
+tests can check them). Its only radio output is the codec's payload on
+``radio/tx/<i>`` (the bit-packed index pair, or a change-code message of 1, 3 or
+10 information bits: :mod:`usvfleet.agents.quantizer`), which the link emulator
+forwards; it is published before the command ``cmd/<i>``, which carries the count.
 
 It acts on each step message as it comes (one message per step: nothing to
 wait for). In paced mode, when several are queued, it acts on the newest with
@@ -156,7 +157,7 @@ def run_vessel(fp: FleetProcess, vid: int) -> int:
         "name": fp.name, "vessel": vid, "messages_sent": agent.messages_sent, "bits_sent": agent.bits_sent,
         "malformed_rx": agent.malformed + fp.counters.malformed, "unknown_sender_rx": agent.unknown_sender, "rx_received": rx_received,
         "trigger_times_s": agent.trigger_times_s, "sense_queries": sense_count, "last_step_t_s": last_t,
-        "radio_silenced": radio_silenced, "declared_keys": fp.declared_keys,
+        "radio_silenced": radio_silenced, "declared_keys": fp.declared_keys, **agent.change_stats(),
     })
     return 0
 
