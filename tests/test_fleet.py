@@ -372,6 +372,38 @@ def test_fleet_equals_inprocess_under_impairments(tmp_path):
     assert any("partition" in e["text"] for e in fleet["events"])
 
 
+def test_fleet_equals_inprocess_with_the_change_code(tmp_path):
+    """coding = "change" (1/3/10-bit messages, per-message airtime) under loss, corruption and a partition."""
+    base = S.load("paper").to_toml()
+    f = tmp_path / "impaired.toml"
+    f.write_text(base[: base.index("[network]")] + IMPAIRED)
+    sc = S.load(f)
+    net = sc.network.model_dump(mode="json")
+    net["default"].update(corrupt=0.05, rate_bps=300.0)  # airtime of 49, 51 or 58 bits: the queue sees the size
+    sc = sc.with_overrides(duration_s=5.0, network=net, communication={
+        **sc.communication.model_dump(), "strategy": "self-triggered-lt", "coding": "change"})
+    f.write_text(sc.to_toml())
+    ref = simulate(sc, tmp_path / "inproc")
+    out = tmp_path / "fleet"
+    proc = start_run(out, "--scenario", str(f), duration=5.0)
+    code, _, err = finish(proc)
+    assert code == 0, err[-3000:]
+    assert_no_leftovers(proc.pid)
+    fleet = json.loads((out / "summary.json").read_text())
+    assert fleet["transport"]["tx_unframed"] == 0
+    radio = (out / "radio.csv").read_text()
+    assert radio == (tmp_path / "inproc" / "radio.csv").read_text()  # message by message, bits included
+    sizes = {int(line.split(",")[4]) - 48 for line in radio.splitlines()[1:]}
+    assert {1, 3, 10} <= sizes <= {1, 3, 10}
+    assert "corrupt-wrong-index" in radio
+    for i in range(1, 6):
+        for key in ("trigger_times_s", "bits_sent", "change_full_sent", "change_desyncs_rx", "change_ignored_rx"):
+            assert fleet[str(i)][key] == ref.summary[str(i)][key], (i, key)
+    assert sum(fleet[str(i)]["change_desyncs_rx"] for i in range(1, 6)) > 0
+    za, zb = np.load(out / "timeseries.npz"), np.load(tmp_path / "inproc" / "timeseries.npz")
+    assert np.abs(za["positions"] - zb["positions"]).max() <= 1e-9
+
+
 def test_net_set_changes_links_of_a_running_fleet(tmp_path):
     out = tmp_path / "ctl"
     proc = start_run(out, duration=600.0)

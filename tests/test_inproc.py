@@ -123,3 +123,27 @@ def test_simulate_cli_writes_recording_and_figures(tmp_path):
     s = json.loads((out / "summary.json").read_text())
     assert rec.trigger_events == sum(s[str(i)]["triggers"] for i in IDS)
     assert rec.sim_time_max_s == pytest.approx(8.0, abs=0.25)
+
+
+@pytest.mark.parametrize("strategy", ["self-triggered-lt", "periodic-index"])
+def test_change_code_on_an_ideal_link_runs_the_index_code_run_with_fewer_bits(strategy, tmp_path):
+    from usvfleet.experiments.metrics import fate_log_totals
+
+    base = S.load("paper").with_overrides(duration_s=10.0)
+    runs = {}
+    for coding in ("index", "change"):
+        sc = base.with_overrides(communication={**base.communication.model_dump(), "strategy": strategy,
+                                                "period_s": 0.4, "coding": coding})
+        runs[coding] = simulate(sc, tmp_path / coding)
+    a, b = runs["index"], runs["change"]
+    # every index reaches its receivers unchanged: the same run bit for bit, only the bits differ
+    assert np.array_equal(a.recorder.positions, b.recorder.positions)
+    totals = fate_log_totals(tmp_path / "change" / "radio.csv")
+    for i in IDS:
+        sa, sb = a.summary[str(i)], b.summary[str(i)]
+        assert sa["trigger_times_s"] == sb["trigger_times_s"]
+        assert sb["bits_sent"] < sa["bits_sent"] == 10 * sa["messages_sent"]
+        assert sb["bits_sent"] == totals[i]["info_bits"]  # the link charged every message its own size
+        assert sb["change_desyncs_rx"] == 0 and sb["change_ignored_rx"] == 0
+        assert sb["change_full_sent"] >= 10.0 / 3.0  # the resynchronisation: a full pair at least every 3 s
+    assert b.summary["leader"]["bits_sent"] == totals[0]["info_bits"] < a.summary["leader"]["bits_sent"]

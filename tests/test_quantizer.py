@@ -102,3 +102,109 @@ def test_raw_codec():
         r.decode(b"\x00" * 15)
     with pytest.raises(CodecError):
         r.decode(r.encode(math.nan, 0.0))
+
+
+# ---------------------------------------------------------------- the change code
+from usvfleet.agents.quantizer import (  # noqa: E402
+    CHANGE_STEPS,
+    ChangeCodec,
+    ChangeDecoder,
+    ChangeEncoder,
+    SpareWordError,
+)
+
+CHANGE = ChangeCodec(P)
+pairs = st.tuples(st.integers(-P0, P0), st.integers(-P0, P0))
+
+
+def test_change_code_messages_are_1_3_or_10_bits_in_whole_bytes():
+    for payload, bits in ((CHANGE.encode_same(3, 4), 1), (CHANGE.encode_step(1, -1), 3),
+                          (CHANGE.encode_full(-15, 15), 10)):
+        assert CHANGE.info_bits_of(payload) == bits
+        assert len(payload) == (bits + 8) // 8  # information bits, the end bit, zero padding
+    assert CHANGE.info_bits == 10 and len(CHANGE_STEPS) == 8
+    assert CHANGE.parse(CHANGE.encode_same(3, 4)) == ("same", 1, 0)
+    assert all(CHANGE.parse(CHANGE.encode_step(*d)) == ("step", *d) for d in CHANGE_STEPS)
+
+
+@given(pairs)
+def test_full_word_round_trip_and_spare_words(pair):
+    word = CHANGE.pair_word(*pair)
+    assert 0 <= word < P * P
+    assert CHANGE.word_pair(word) == pair
+    assert CHANGE.parse(CHANGE.encode_full(*pair)) == ("full", *pair)
+
+
+def test_spare_full_words_are_rejected_in_one_place():
+    for word in (P * P, 1023):  # the 63 words >= P^2 of a 10-bit full message
+        with pytest.raises(SpareWordError):
+            CHANGE.word_pair(word)
+        payload = CHANGE._frame(word, 10)
+        assert CHANGE.info_bits_of(payload) == 10
+        assert not CHANGE.is_valid(payload)
+
+
+@pytest.mark.parametrize("payload", [b"", b"\x00", b"\x20", b"\x08\x00", b"\x01", b"\x00\x80", b"\x12\x34\x56"])
+def test_malformed_change_payloads_raise_codec_error(payload):
+    with pytest.raises(CodecError):
+        CHANGE.parse(payload)
+    assert not CHANGE.is_valid(payload)
+
+
+@given(st.binary(max_size=4))
+def test_any_bytes_parse_or_raise_codec_error(payload):
+    try:
+        kind, a, b = CHANGE.parse(payload)
+    except CodecError:
+        return
+    assert kind in ("same", "step", "full")
+    assert CHANGE.info_bits_of(payload) in (1, 3, 10)
+
+
+@given(st.lists(pairs, min_size=1, max_size=40), st.sampled_from([0.25, 1.0, math.inf]))
+def test_change_code_round_trip_on_a_perfect_link(seq, full_s):
+    enc, dec = ChangeEncoder(CHANGE, full_s), ChangeDecoder(CHANGE)
+    bits = 0
+    for k, pair in enumerate(seq):
+        payload = enc.encode(pair, 0.1 * k)
+        bits += CHANGE.info_bits_of(payload)
+        assert dec.decode(payload) == pair
+    assert dec.synced and dec.desyncs == 0 and dec.ignored == 0
+    assert bits <= 10 * len(seq)  # never longer than the index pair
+
+
+def test_change_code_message_kinds_and_full_interval():
+    enc = ChangeEncoder(CHANGE, 1.0)
+    sizes = [CHANGE.info_bits_of(enc.encode(p, t)) for p, t in
+             (((0, 0), 0.0), ((0, 0), 0.2), ((1, -1), 0.4), ((3, -1), 0.6), ((3, -1), 0.8), ((3, 0), 1.6))]
+    # first: full; unchanged: 1; one level: 3; two levels: full; unchanged; 1.0 s after the last full: full
+    assert sizes == [10, 1, 3, 10, 1, 10]
+    assert enc.fulls == 3
+    assert CHANGE.info_bits_of(enc.encode((3, 0), 1.7, full=True)) == 10  # asked for by the strategy
+
+
+def test_scripted_loss_is_detected_and_resynchronised():
+    enc, dec = ChangeEncoder(CHANGE, math.inf), ChangeDecoder(CHANGE)
+    assert dec.decode(enc.encode((2, 3), 0.0)) == (2, 3)
+    enc.encode((3, 3), 0.1)  # lost: one level on x flips the parity of s_x + s_y
+    assert dec.decode(enc.encode((3, 3), 0.2)) is None  # the unchanged message's parity disagrees
+    assert not dec.synced and dec.desyncs == 1
+    assert dec.decode(enc.encode((4, 3), 0.3)) is None  # changes are ignored until a full pair
+    assert dec.held == (2, 3) and dec.ignored == 2
+    assert dec.decode(enc.encode((4, 3), 0.4, full=True)) == (4, 3)
+    assert dec.synced and dec.decode(enc.encode((5, 4), 0.5)) == (5, 4)
+
+
+def test_a_change_leaving_the_range_is_malformed_and_unsynchronises():
+    dec = ChangeDecoder(CHANGE)
+    dec.decode(CHANGE.encode_full(P0, 0))
+    with pytest.raises(CodecError):
+        dec.decode(CHANGE.encode_step(1, 0))
+    assert not dec.synced and dec.held == (P0, 0)
+    assert dec.decode(CHANGE.encode_step(-1, 0)) is None
+
+
+def test_a_receiver_starts_unsynchronised():
+    dec = ChangeDecoder(CHANGE)
+    assert dec.decode(CHANGE.encode_same(0, 0)) is None and dec.decode(CHANGE.encode_step(0, 1)) is None
+    assert dec.desyncs == 0 and dec.ignored == 2

@@ -141,3 +141,64 @@ def test_a_silent_neighbours_held_index_is_replaced(stale: str) -> None:
         agent.replace_held(2, value)
         assert (agent.nbr_x[2], agent.nbr_y[2]) == (10, 0)
     assert (agent.sum_x, agent.sum_y) == (agent.nbr_x[2], agent.nbr_y[2])  # the sums follow
+
+
+# ---------------------------------------------------------------- message coding
+def _coded(strategy: str, coding: str, **comm):
+    base = S.load("paper")
+    data = base.model_dump(mode="json")
+    data["communication"].update(strategy=strategy, coding=coding, **comm)
+    return S.validate_data(data)
+
+
+def test_coding_applies_to_every_index_strategy_and_is_validated() -> None:
+    from usvfleet.agents.quantizer import ChangeCodec
+
+    for name in STRATEGY_NAMES:
+        if STRATEGIES[name].raw:
+            with pytest.raises(S.ScenarioError, match="communication.coding"):
+                _coded(name, "change")
+            continue
+        sc = _coded(name, "change")
+        assert isinstance(make_strategy(name).codec(31, sc.communication.coding), ChangeCodec)
+    with pytest.raises(S.ScenarioError, match="communication.coding"):
+        _coded("self-triggered", "delta")
+    assert S.load("paper").communication.coding == "index"
+
+
+def test_vessel_resynchronises_after_a_scripted_loss() -> None:
+    """periodic-index, change code: a lost message shows as a gap; changes wait for the next full pair."""
+    from usvfleet.agents.quantizer import ChangeCodec, ChangeEncoder
+    from usvfleet.config.builder import build_agent
+    from usvfleet.plant.sensors import RelativeMeasurement
+
+    sc = _coded("periodic-index", "change", period_s=0.4)
+    agent = build_agent(sc, 1)
+    j = agent.cfg.neighbours[0]
+    m = RelativeMeasurement(tuple((1.0, 0.0) for _ in agent.cfg.neighbours),
+                            (0.0, 0.0) if agent.cfg.sees_leader else None)
+    enc = ChangeEncoder(ChangeCodec(31), float("inf"))
+    script = [(0.01, (2, 3), True), (0.41, (3, 3), False), (0.81, (4, 3), True), (1.21, (4, 4), True),
+              (1.61, (4, 4), "full")]  # (arrival, sender's pair, delivered)
+    seen, sent_bits = [], []
+    for step in range(0, 170):
+        t = round(step * 0.01, 2)
+        inbox = []
+        for at, pair, fate in script:
+            if abs(at - t) < 1e-9:
+                payload = enc.encode(pair, at, full=fate == "full")
+                if fate:
+                    inbox.append((j, payload))
+        res = agent.step(t, 1.0, 0.0, 0.0, 0.0, inbox, lambda: m)
+        if res.payload is not None:
+            sent_bits.append(agent.codec.info_bits_of(res.payload))
+        if inbox:
+            seen.append((t, (agent.nbr_x[j], agent.nbr_y[j])))
+    # 0.81 s: silence of 0.8 s > period + one step reveals the lost change; its change and the next are
+    # ignored (the held pair stays (2, 3)) until the full pair at 1.61 s
+    assert seen == [(0.01, (2, 3)), (0.81, (2, 3)), (1.21, (2, 3)), (1.61, (4, 4))]
+    stats = agent.change_stats()
+    assert stats["change_desyncs_rx"] == 1 and stats["change_ignored_rx"] == 2
+    # sends at 0, 0.4, ... 1.6 s; after the evidence of loss (0.81 s) all full pairs (the fallback)
+    assert len(sent_bits) == 5 and sent_bits[0] == 10 and sent_bits[3:] == [10, 10]
+    assert agent.bits_sent == sum(sent_bits)

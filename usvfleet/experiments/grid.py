@@ -589,7 +589,7 @@ def make_run_id(block: str, params: dict[str, Any], seed: int, sc: S.Scenario, r
         for suffix in ("_s", "_bps", "_mps", "_m", "_hz"):
             if label.endswith(suffix):
                 label = label[: -len(suffix)]
-        if label in ("strategy", "partition", "formation", "queue_policy", "loss_model"):
+        if label in ("strategy", "coding", "partition", "formation", "queue_policy", "loss_model"):
             label = ""
         parts.append(label + _value_label(value))
     parts.append(f"s{seed}")
@@ -634,6 +634,7 @@ def effective_parameters(sc: S.Scenario, params: dict[str, Any] | None = None) -
     formation = params.get("formation", "line" if "n_vessels" in params else "")
     return {
         "strategy": sc.communication.strategy,
+        "coding": sc.communication.coding,
         "period_s": sc.communication.period_s,
         "levels": sc.quantizer.levels,
         "n_vessels": len(sc.vessels),

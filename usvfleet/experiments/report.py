@@ -33,8 +33,14 @@ not converge, *stops converging* at the first value from which on no tested
 value converges, and *loses the formation* from the first value from which on
 the median steady-state RMS error stays above ``lost_rms_m`` (default 1 m).
 
+*point*: on ideal links a strategy with its message coding
+(``communication.coding``, column ``coding``) and, if periodic, its period is
+one point of bits against error; the Pareto front and the self-triggered
+family's distance to the cheapest periodic-index setting (either coding)
+are taken over these points.
+
 *comparable formation error*: the headline compares the self-triggered
-scheme with the cheapest periodic-raw setting (over the tested periods, ideal
+scheme (index code) with the cheapest periodic-raw setting (over the tested periods, ideal
 links) whose median steady-state RMS error is no larger than the
 self-triggered one's times ``1 + comparable_slack`` (default 0). Bits are the
 followers' information bits (``bits_sent`` of the summaries); the same ratio
@@ -269,12 +275,13 @@ def _stress_text(view: BlockView, value: Any, tested: list[Any]) -> str:
 def bits_comparison(rows: list[dict[str, Any]], baseline_blocks: list[str], slack: float, out: Path) -> dict[str, Any]:
     """The headline's bits ratio of self-triggered against periodic-raw at comparable error (see module doc)."""
     base = [r for r in _ok(rows) if r.get("block") in baseline_blocks]
-    groups: dict[tuple[str, float], list[dict[str, Any]]] = defaultdict(list)
-    for r in base:
-        groups[(r["strategy"], r["period_s"] if r["strategy"].startswith("periodic") else math.nan)].append(r)
+    groups: dict[tuple[str, str, float], list[dict[str, Any]]] = defaultdict(list)
+    for r in base:  # a point: strategy, message coding and (periodic strategies) period
+        groups[(r["strategy"], coding_of(r), r["period_s"] if r["strategy"].startswith("periodic") else math.nan)
+               ].append(r)
     table = []
-    for (strategy, period), cell in groups.items():
-        table.append({"strategy": strategy, "period_s": period, "runs": cell,
+    for (strategy, coding, period), cell in groups.items():
+        table.append({"strategy": strategy, "coding": coding, "period_s": period, "runs": cell,
                       "rms": _median(r["rms_error_ss_m"] for r in cell),
                       "bits": _median(r["info_bits_total"] for r in cell),
                       "messages": _median(r["messages_total"] for r in cell),
@@ -285,12 +292,12 @@ def bits_comparison(rows: list[dict[str, Any]], baseline_blocks: list[str], slac
                       "conv": statistics.median([r["convergence_time_s"] for r in cell]),
                       "converged": sum(r["converged"] == 1.0 for r in cell) / len(cell)})
     table.sort(key=lambda e: (STRATEGIES.index(e["strategy"]) if e["strategy"] in STRATEGIES else 9,
-                              e["period_s"] if not math.isnan(e["period_s"]) else 0.0))
+                              e["coding"] != "index", e["period_s"] if not math.isnan(e["period_s"]) else 0.0))
     result: dict[str, Any] = {"table": table, "st": None, "raw_comparable": None, "raw_fastest": None}
     if table:
         pareto_distances(table, slack)
     result["front"] = [e for e in table if e.get("on_front")]
-    st = [e for e in table if e["strategy"] == "self-triggered"]
+    st = [e for e in table if e["strategy"] == "self-triggered" and e["coding"] == "index"]
     raw = [e for e in table if e["strategy"] == "periodic-raw"]
     if not st or not raw:
         return result
@@ -349,8 +356,17 @@ def pareto_distances(table: list[dict[str, Any]], slack: float = 0.0) -> None:
             e["pi_by"] = None
 
 
+def coding_of(row: dict[str, Any]) -> str:
+    """The message coding of a results row (``index`` for rows written before the column existed)."""
+    return row.get("coding") or "index"
+
+
+def _point(e: dict[str, Any]) -> str:
+    return e["strategy"] + (" (change code)" if e.get("coding", "index") != "index" else "")
+
+
 def _setting(e: dict[str, Any]) -> str:
-    return e["strategy"] + ("" if math.isnan(e["period_s"]) else f" at {e['period_s']:g} s")
+    return _point(e) + ("" if math.isnan(e["period_s"]) else f" at {e['period_s']:g} s")
 
 
 def pareto_text(comp: dict[str, Any]) -> str:
@@ -366,7 +382,7 @@ def pareto_text(comp: dict[str, Any]) -> str:
     for e in table:
         if e["strategy"] not in SELF_TRIGGERED_FAMILY:
             continue
-        item = f"{e['strategy']} ({e['bits_per_vessel_s']:.1f} bit/s, {e['rms']:.3f} m) "
+        item = f"{_point(e)} ({e['bits_per_vessel_s']:.1f} bit/s, {e['rms']:.3f} m) "
         if e["on_front"]:
             item += "is on the front"
         else:
@@ -377,7 +393,7 @@ def pareto_text(comp: dict[str, Any]) -> str:
         if pb is None:
             item += "; no periodic-index setting reaches its error"
         else:
-            item += (f"; the cheapest periodic-index setting with no larger error is {_setting(pb)} "
+            item += (f"; the cheapest periodic-index setting (either coding) with no larger error is {_setting(pb)} "
                      f"({pb['bits_per_vessel_s']:.1f} bit/s, {pb['rms']:.3f} m): "
                      f"**{e['pi_ratio']:.2f} times** its bits")
         items.append(item)
@@ -601,16 +617,19 @@ def plot_tradeoff(rows: list[dict[str, Any]], baseline_blocks: list[str], path: 
     plt = _plt()
     ok = [r for r in _ok(rows) if r["info_bits_per_vessel_s"] > 0]
     fig, ax = plt.subplots(figsize=(8.5, 6))
-    for s in STRATEGIES:
-        pts = [r for r in ok if r["strategy"] == s]
+    for s, coding in [(s, c) for s in STRATEGIES for c in ("index", "change")]:
+        pts = [r for r in ok if r["strategy"] == s and coding_of(r) == coding]
         if not pts:
             continue
+        colour = STRATEGY_COLOURS[s]
+        face = colour if coding == "index" else "none"  # change-coded points are hollow
         ax.scatter([r["info_bits_per_vessel_s"] for r in pts], [r["rms_error_ss_m"] for r in pts], s=8, alpha=0.18,
-                   color=STRATEGY_COLOURS[s], marker=STRATEGY_MARKERS[s])
+                   color=colour, marker=STRATEGY_MARKERS[s])
         base = [r for r in pts if r["block"] in baseline_blocks]
         ax.scatter([r["info_bits_per_vessel_s"] for r in base], [r["rms_error_ss_m"] for r in base], s=46,
-                   color=STRATEGY_COLOURS[s], marker=STRATEGY_MARKERS[s], edgecolor="k", lw=0.6,
-                   label=f"{s} (ideal links)")
+                   facecolors=face, marker=STRATEGY_MARKERS[s], edgecolors="k" if coding == "index" else colour,
+                   lw=0.6 if coding == "index" else 1.2,
+                   label=f"{s}{' (change code)' if coding != 'index' else ''} (ideal links)")
         if s.startswith("periodic"):
             seen = set()
             for r in base:
@@ -799,14 +818,15 @@ def write_report(out: Path, rows: list[dict[str, Any]] | None = None, grid_info:
              "random draws of the links.\n")
     if comp["table"]:
         L.append("## Strategies on ideal links\n")
-        L.append("| strategy | period (s) | RMS error (m) | conv. time (s) | msg/s per vessel | info bit/s per vessel "
-                 "| link bit/s | bits / self-triggered | on Pareto front | bits / front at equal error | fate-log bits |")
-        L.append("|---|---|---|---|---|---|---|---|---|---|---|")
+        L.append("| strategy | coding | period (s) | RMS error (m) | conv. time (s) | msg/s per vessel "
+                 "| info bit/s per vessel | link bit/s | bits / self-triggered | on Pareto front "
+                 "| bits / front at equal error | fate-log bits |")
+        L.append("|---|---|---|---|---|---|---|---|---|---|---|---|")
         for e in comp["table"]:
             fate = [_fate_info_bits(out, r) for r in e["runs"]]
             fate_txt = _fmt(statistics.median(fate), 6) if fate and all(f is not None for f in fate) else "not kept"
             period = "" if math.isnan(e["period_s"]) else f"{e['period_s']:g}"
-            L.append(f"| {e['strategy']} | {period} "
+            L.append(f"| {e['strategy']} | {e['coding']} | {period} "
                      f"| {_fmt(e['rms'])} | {_fmt(e['conv'])} | {_fmt(e['msgs_per_vessel_s'])} "
                      f"| {_fmt(e['bits_per_vessel_s'])} | {_fmt(e['link_bits_per_s'])} "
                      f"| {_fmt(e.get('ratio_to_st', math.nan))} | {'yes' if e.get('on_front') else 'no'} "

@@ -11,7 +11,7 @@ from usvfleet.experiments.metrics import METRIC_COLUMNS
 
 ID_COLUMNS = ("run_id", "block", "status", "error", "runtime", "seed", "params")
 EFFECTIVE_COLUMNS = (
-    "strategy", "period_s", "levels", "n_vessels", "formation", "delta_min", "delta_max", "duration_s", "dt_s",
+    "strategy", "coding", "period_s", "levels", "n_vessels", "formation", "delta_min", "delta_max", "duration_s", "dt_s",
     "profile", "loss_model", "loss", "burst_length", "delay_s", "jitter_s", "rate_bps", "overhead_bits",
     "queue_policy", "queue_limit", "range_m", "link_overrides", "partition",
 )
