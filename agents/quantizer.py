@@ -42,7 +42,11 @@ loss-tolerant rules); a receiver marks a sender *unsynchronised* when the
 parity of an unchanged message disagrees with its held pair, when a change
 would leave the quantizer range, or when the sender was silent longer than its
 guaranteed interval (a message was lost), and then ignores changes until the
-next full pair.
+next full pair. A vessel that found a sender unsynchronised sends only full
+pairs for a while (``communication.change_fallback_s``, in
+:class:`usvfleet.agents.vessel.VesselAgent`): on a lossy channel the code
+becomes the index code, on an ideal one it never does. Why these rules, and
+what they cost and buy, is measured in the README ("Message coding").
 """
 
 from __future__ import annotations

@@ -311,3 +311,50 @@ duration_s = 3.0
         time.sleep(0.1)
     assert _processes_mentioning(str(out)) == []
     assert set(_children_of(os.getpid())) - before == set()
+
+
+def test_bit_accounting_of_the_change_code_is_exact(tmp_path: Path) -> None:
+    data = S.load("paper").model_dump(mode="python")
+    data.update(duration_s=3.0)
+    data["communication"].update(strategy="self-triggered-lt", coding="change")
+    data["network"]["default"] = {"overhead_bits": 48, "loss_model": "bernoulli", "loss": 0.2}
+    s = simulate(S.validate_data(data), tmp_path).summary
+    fate = M.fate_log_totals(tmp_path / "radio.csv", overhead_bits=48)
+    sizes = set()
+    with open(tmp_path / "radio.csv") as fh:
+        for line in list(fh)[1:]:
+            sizes.add(int(line.split(",")[4]) - 48)
+    assert sizes == {1, 3, 10}  # every message charged its own size, header on top
+    for vid in s["vessel_ids"]:
+        v = s[str(vid)]
+        assert fate[vid]["messages"] == v["messages_sent"] and fate[vid]["info_bits"] == v["bits_sent"]
+        assert v["bits_sent"] <= 10 * v["messages_sent"]  # a vessel that found a loss sends full pairs only
+    assert sum(s[str(v)]["bits_sent"] for v in s["vessel_ids"]) < 10 * sum(s[str(v)]["messages_sent"]
+                                                                         for v in s["vessel_ids"])
+    assert fate[0]["info_bits"] == s["leader"]["bits_sent"]
+    assert s["network"]["total"]["bits_offered"] == sum(f["link_bits"] for f in fate.values())
+
+
+def _row(strategy: str, coding: str, period_s: float, bits: float, rms: float) -> dict:
+    return {"status": "ok", "block": "ideal", "run_id": f"{strategy}-{coding}-{period_s}", "strategy": strategy,
+            "coding": coding, "period_s": period_s, "rms_error_ss_m": rms, "info_bits_total": 200 * bits,
+            "messages_total": 100.0, "info_bits_per_message": 2 * bits, "info_bits_per_vessel_s": bits,
+            "messages_per_vessel_s": 0.5, "link_bits_per_s": 4 * bits, "convergence_time_s": 5.0, "converged": 1.0}
+
+
+def test_pareto_headline_takes_a_strategy_with_its_coding_as_a_point(tmp_path: Path) -> None:
+    from usvfleet.experiments import report as R
+
+    rows = [_row("self-triggered", "index", 0.1, 19.25, 0.227), _row("self-triggered", "change", 0.1, 11.1, 0.227),
+            _row("periodic-index", "index", 0.4, 25.0, 0.131), _row("periodic-index", "change", 0.4, 22.9, 0.131),
+            _row("periodic-index", "change", 0.75, 13.2, 0.244), _row("periodic-raw", "index", 0.1, 1280.0, 0.05)]
+    comp = R.bits_comparison(rows, ["ideal"], 0.0, tmp_path)
+    points = {(e["strategy"], e["coding"], e["period_s"]) for e in comp["table"]}
+    assert ("self-triggered", "change", 0.1) not in points and len(comp["table"]) == 6
+    st_change = next(e for e in comp["table"] if e["strategy"] == "self-triggered" and e["coding"] == "change")
+    assert st_change["on_front"]
+    assert st_change["pi_by"]["coding"] == "change" and st_change["pi_ratio"] == pytest.approx(22.9 / 11.1)
+    assert comp["st"]["coding"] == "index"  # the paper's scheme (index code) against periodic-raw
+    text = R.pareto_text(comp)
+    assert "self-triggered (change code) (11.1 bit/s, 0.227 m) is on the front" in text
+    assert "periodic-index (change code) at 0.4 s" in text and "**2.06 times**" in text

@@ -810,7 +810,7 @@ def write_report(out: Path, rows: list[dict[str, Any]] | None = None, grid_info:
              f"first value from which on no tested value converges, and *loses the formation* from the first value "
              f"from which on the median steady-state RMS error stays above {lost_rms_m:g} m.\n"
              f"- *Bits*: information bits of the followers' messages (10 per message for the index strategies with "
-             f"P = 31, 128 for periodic-raw); the leader's beacon is counted apart. *Link-level bits*: every copy on "
+             f"P = 31 and the index code, 1, 3 or 10 with the change code, 128 for periodic-raw); the leader's beacon is counted apart. *Link-level bits*: every copy on "
              f"every directed link, headers included. *Comparable error*: the cheapest periodic-raw period (ideal "
              f"links, blocks {', '.join(baseline)}) whose median steady-state RMS error is at most the "
              f"self-triggered one" + (f" times {1 + slack:g}" if slack else "") + ".\n"

@@ -34,11 +34,17 @@ cmd/<i>, i >= 1    ``<QddI``                    k, u_r, r_r (otter model: tau_X 
                                                 of vessel i at step k
 cmd/0              ``<QddI``                    k, 0, 0, radio tx count of the leader at step k
 sense/<i>          reply f64 x 2 (n_i + l_i)    body-frame neighbour offsets then the leader's (m)
-radio/tx/<i>       codec bytes                  index pair only; attachment ``<Q`` = step of sending
+radio/tx/<i>       codec bytes                  the index pair (2 bytes), or a change-code message
+                                                (1 or 2 bytes: 1, 3 or 10 information bits, an end
+                                                bit, zero padding); attachment ``<Q`` = step of sending
 stats/trigger/<i>  ``<Qdii``                    k, t, index x, index y (raw strategy: 0, 0)
 stats/clock        JSON                         ``{"phase": "start" | "stop", "steps": ...}`` (the plant)
 stats/final/<name> JSON                         a process's final figures
 ================== ============================ ==========================================
+
+The link emulator charges each radio message the information bits its codec reads from the payload
+(``info_bits_of``: constant for the index pair, per message for the change code); a payload that is no
+message of the run's codec never goes on the air (``transport.tx_unframed``).
 
 ``k = STOP_STEP`` on truth/tick and truth/frame (header only, with the last step's tx count) and on step/<i>
 tells every process that the run is over.
