@@ -67,6 +67,10 @@ class Strategy:
         Set by :meth:`sample_due` when the broadcast of this step should carry
         the full index pair under ``[communication] coding = "change"`` (a
         resynchronisation the strategy knows is due).
+    loss_found : bool
+        Set by :meth:`sample_due` when the strategy found evidence of a lost
+        message at this step (a silent sender); the change code's fallback
+        then sends full pairs.
     """
 
     name: ClassVar[str]
@@ -76,6 +80,7 @@ class Strategy:
     raw: ClassVar[bool] = False
     periodic: ClassVar[bool] = False
     full_requested: bool = False
+    loss_found: bool = False
 
     @classmethod
     def codec(cls, levels: int, coding: str = "index") -> IndexCodec | ChangeCodec | RawCodec:
@@ -254,6 +259,7 @@ class LossTolerantSelfTriggered(SelfTriggered):
                 silent = self._silent_sender(agent, t_s)
                 due = silent or since >= self.cap_s - DUE_EPS_S
                 self.full_requested = due
+        self.loss_found = bool(self.silent)
         if not due:
             return False, None
         measurement = sense()

@@ -80,8 +80,9 @@ class AgentConfig:
     # change code: a sender found unsynchronised has its changes ignored until its next full pair
     # ("ignore"), or they are applied anyway ("apply": no receiver-side detection)
     change_unsynced: Literal["ignore", "apply"] = "ignore"
-    # change code: after any evidence of loss on its own receptions (a sender found unsynchronised) the
-    # vessel sends only full pairs for this long (s): the radio it hears is the radio its neighbours hear
+    # change code: after any evidence of loss on its own receptions (a sender found unsynchronised, or
+    # silent by the strategy's rule) the vessel sends only full pairs for this long (s): the radio it
+    # hears is the radio its neighbours hear
     change_fallback_s: float = 0.0
     # per sender (id, longest silence in s that is not yet a loss: its guaranteed interval -- tau_max_j,
     # the period, the leader's repeat interval, or inf -- plus the link's configured delay, jitter and one
@@ -365,6 +366,8 @@ class VesselAgent:
             self.sum_x, self.sum_y = math.fsum(self.nbr_x.values()), math.fsum(self.nbr_y.values())
         # 3. sampling decision: the strategy's rule
         due, measurement = self.strategy.sample_due(self, t_s, psi_rad, changed, sense)
+        if self.strategy.loss_found:  # e.g. a sender silent too long: evidence of loss for the fallback
+            self.loss_seen_s = t_s
         own = None
         if due:
             if measurement is None:
