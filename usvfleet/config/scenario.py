@@ -196,13 +196,6 @@ class CommunicationConfig(_Strict):
         "index", description="message coding of the index strategies: the index pair, or index changes "
                              "(1, 3 or 10 bits for P = 31; usvfleet/agents/quantizer.py)")
 
-    @model_validator(mode="after")
-    def _check_coding(self) -> "CommunicationConfig":
-        if self.coding == "change" and STRATEGIES[self.strategy].raw:
-            raise ValueError(f"communication.coding: \"change\" codes quantizer indices; strategy "
-                             f"{self.strategy!r} sends raw float64 (use coding = \"index\")")
-        return self
-
 
 # --------------------------------------------------------------------------
 # Vessel model and environment (issue 13): [plant], [environment]
@@ -272,7 +265,11 @@ class Scenario(_Strict):
     faults: FaultsConfig = FaultsConfig()
 
     @model_validator(mode="after")
-    def _check_environment(self) -> "Scenario":
+    def _check_combinations(self) -> "Scenario":
+        c = self.communication
+        if c.coding == "change" and STRATEGIES[c.strategy].raw:
+            raise ValueError(f"communication.coding: \"change\" codes quantizer indices; strategy "
+                             f"{c.strategy!r} sends raw float64 (use coding = \"index\")")
         w = self.environment.wind
         if self.plant.model == "kinematic" and (w.mean_speed_mps > 0 or w.gust_std_mps > 0):
             raise ValueError("environment.wind: acts only on plant.model = \"otter\" (the kinematic model has no forces)")
