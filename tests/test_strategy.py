@@ -189,6 +189,8 @@ def test_vessel_resynchronises_after_a_scripted_loss() -> None:
                 payload = enc.encode(pair, at, full=fate == "full")
                 if fate:
                     inbox.append((j, payload))
+        if step == 121:
+            inbox.append((j, b"\x00"))  # no end bit: malformed, counted and dropped
         res = agent.step(t, 1.0, 0.0, 0.0, 0.0, inbox, lambda: m)
         if res.payload is not None:
             sent_bits.append(agent.codec.info_bits_of(res.payload))
@@ -198,7 +200,7 @@ def test_vessel_resynchronises_after_a_scripted_loss() -> None:
     # ignored (the held pair stays (2, 3)) until the full pair at 1.61 s
     assert seen == [(0.01, (2, 3)), (0.81, (2, 3)), (1.21, (2, 3)), (1.61, (4, 4))]
     stats = agent.change_stats()
-    assert stats["change_desyncs_rx"] == 1 and stats["change_ignored_rx"] == 2
+    assert stats["change_desyncs_rx"] == 1 and stats["change_ignored_rx"] == 2 and agent.malformed == 1
     # sends at 0, 0.4, ... 1.6 s; after the evidence of loss (0.81 s) all full pairs (the fallback)
     assert len(sent_bits) == 5 and sent_bits[0] == 10 and sent_bits[3:] == [10, 10]
     assert agent.bits_sent == sum(sent_bits)
