@@ -637,7 +637,8 @@ def plot_tradeoff(rows: list[dict[str, Any]], baseline_blocks: list[str], path: 
                     continue
                 seen.add(r["period_s"])
                 ax.annotate(f"{r['period_s']:g} s", (r["info_bits_per_vessel_s"], r["rms_error_ss_m"]),
-                            textcoords="offset points", xytext=(4, 4), fontsize=7, color=STRATEGY_COLOURS[s])
+                            textcoords="offset points", xytext=(4, 4) if coding == "index" else (-6, -11),
+                            fontsize=7, color=STRATEGY_COLOURS[s], ha="left" if coding == "index" else "right")
     front_all = pareto_front([(r["info_bits_per_vessel_s"], r["rms_error_ss_m"]) for r in ok])
     front_base = pareto_front([(r["info_bits_per_vessel_s"], r["rms_error_ss_m"]) for r in ok
                                if r["block"] in baseline_blocks])
