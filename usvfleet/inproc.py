@@ -65,7 +65,7 @@ def simulate(sc: Scenario, out_dir: Path | None = None, *, on_step: StepHook | N
     leader = build_leader(sc)
     leader_dsts = [vp.id for vp in fp.vessels if vp.sees_leader]
     nbrs = {vp.id: vp.neighbours for vp in fp.vessels}
-    links = build_link_model(sc, radio_links(fp), validate=agents[0].codec.is_valid)
+    links = build_link_model(sc, radio_links(fp), validate=agents[0].accepts)
     n_steps = n_steps_of(sc)
     rec = RunRecorder(fp.n, n_steps, np.array([vp.offset_m for vp in fp.vessels]), edge_names(fp))
     cmds = np.zeros((fp.n, 2))
@@ -91,7 +91,7 @@ def simulate(sc: Scenario, out_dir: Path | None = None, *, on_step: StepHook | N
         if payload is not None:
             positions = _positions_map(truth, lead_xy)
             for j in leader_dsts:
-                links.send(t, 0, j, payload, leader.codec.info_bits, positions)
+                links.send(t, 0, j, payload, leader.codec.info_bits_of(payload), positions)
         for a in agents:
             i = a.cfg.vessel_id
             ob = plant.onboard(i)
@@ -104,13 +104,15 @@ def simulate(sc: Scenario, out_dir: Path | None = None, *, on_step: StepHook | N
             if res.payload is not None:
                 if positions is None:
                     positions = _positions_map(truth, lead_xy)
+                bits = a.codec.info_bits_of(res.payload)  # per message: 1, 3 or 10 under the change code
                 for j in nbrs[i]:
-                    links.send(t, i, j, res.payload, a.codec.info_bits, positions)
+                    links.send(t, i, j, res.payload, bits, positions)
             for request in res.requests:  # after the index, as the fleet's vessel publishes them
                 if positions is None:
                     positions = _positions_map(truth, lead_xy)
+                bits = a.codec.info_bits_of(request)
                 for j in nbrs[i]:
-                    links.send(t, i, j, request, a.codec.info_bits, positions)
+                    links.send(t, i, j, request, bits, positions)
         rec.record(k, t, truth, plant.psi, lead_xy, cmds)
         if on_step is not None:
             on_step(k, t, plant, links)
@@ -142,6 +144,7 @@ def fill_vessel_stats(summary: dict[str, Any], fp, agents, leader) -> None:
         s["requests_sent"] = a.requests_sent
         s["requests_received"] = a.requests_received
         s["tau_min_s"] = fp.vessel(i).tau_min_s
+        s.update(a.change_stats())
     summary["leader"] = {"messages_sent": leader.messages_sent, "bits_sent": leader.bits_sent}
 
 

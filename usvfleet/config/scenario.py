@@ -36,7 +36,7 @@ from pydantic import (
 )
 
 from usvfleet.agents import graph
-from usvfleet.agents.strategy import STRATEGY_NAMES
+from usvfleet.agents.strategy import STRATEGIES, STRATEGY_NAMES
 from usvfleet.agents.trigger import tau_min_bound
 from usvfleet.config import defaults as D
 from usvfleet.config.faults import FaultsConfig
@@ -192,6 +192,9 @@ class CommunicationConfig(_Strict):
     repeat_s: Annotated[float, Field(gt=0, le=60, allow_inf_nan=False)] = Field(
         D.get("communication.repeat_s"),
         description="self-triggered-lt: the leader repeats an unchanged index after this long (s)")
+    coding: Literal["index", "change"] = Field(
+        "index", description="message coding of the index strategies: the index pair, or index changes "
+                             "(1, 3 or 10 bits for P = 31; usvfleet/agents/quantizer.py)")
 
 
 # --------------------------------------------------------------------------
@@ -262,7 +265,11 @@ class Scenario(_Strict):
     faults: FaultsConfig = FaultsConfig()
 
     @model_validator(mode="after")
-    def _check_environment(self) -> "Scenario":
+    def _check_combinations(self) -> "Scenario":
+        c = self.communication
+        if c.coding == "change" and STRATEGIES[c.strategy].raw:
+            raise ValueError(f"communication.coding: \"change\" codes quantizer indices; strategy "
+                             f"{c.strategy!r} sends raw float64 (use coding = \"index\")")
         w = self.environment.wind
         if self.plant.model == "kinematic" and (w.mean_speed_mps > 0 or w.gust_std_mps > 0):
             raise ValueError("environment.wind: acts only on plant.model = \"otter\" (the kinematic model has no forces)")

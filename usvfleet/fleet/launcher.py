@@ -847,6 +847,9 @@ def build_summary(sc: S.Scenario, out: Path, collector: Collector | None, status
         s["requests_sent"] = f.get("requests_sent")
         s["requests_received"] = f.get("requests_received")
         s["tau_min_s"] = fp.vessel(i).tau_min_s
+        for key in ("change_full_sent", "change_desyncs_rx", "change_ignored_rx"):  # change code only
+            if key in f:
+                s[key] = f[key]
         if not f:
             s["lost"] = True  # no final figures: the process died
     lf = finals.get("leader", {})
