@@ -255,8 +255,12 @@ class LossTolerantSelfTriggered(SelfTriggered):
 
     Under ``[communication] coding = "change"`` the loss evidence of rules 1-3
     also resynchronises the code: the leader's repeat, a sample made early by
-    silence or by the cap, and a sample with a large innovation carry the full
-    index pair (:attr:`Strategy.full_requested`).
+    silence or by the cap, a sample with a large innovation and the answer to
+    a request (its asker may have lost a change) carry the full index pair
+    (:attr:`Strategy.full_requested`); only a silence (rule 2) starts the
+    change code's fallback. A suspicion (rule 5) is no proof of loss -- it also
+    follows a neighbour lengthening its interval on an ideal link -- so the
+    suspecting vessel's own sample, and rule 6's, stay in the change code.
     """
 
     name = "self-triggered-lt"
@@ -325,14 +329,16 @@ class LossTolerantSelfTriggered(SelfTriggered):
             since = t_s - last
             if since + DUE_EPS_S >= cfg.trigger.tau_min_s:
                 silent = self._silent_sender(agent, t_s)
-                due = silent or suspect or agent.requested or since >= self.cap_s - DUE_EPS_S
-                # change code: a sample made early by loss evidence resynchronises (a full pair); an
-                # answer to a request or a rule-6 sample is one too
+                # change code: a sample made early by silence or by the cap resynchronises (a full
+                # pair), and so does the answer to a request (the asker may have lost a change). A
+                # suspicion (rule 5) is no proof of loss -- it also follows a neighbour lengthening its
+                # interval on an ideal link -- so its own sample and rule 6's stay in the change code
+                self.full_requested = silent or agent.requested or since >= self.cap_s - DUE_EPS_S
+                due = self.full_requested or suspect or agent.requested
                 blind = cfg.lt_blind_sample_s
                 if not due and blind > 0.0 and cfg.sees_leader and since + DUE_EPS_S >= blind:
                     due = t_s - agent.last_rx_s.get(0, 0.0) > self.leader_silence_s(cfg)  # rule 6
-                self.full_requested = due
-        self.loss_found = bool(self.silent) or bool(self.suspected)
+        self.loss_found = bool(self.silent)
         if not due:
             return False, None
         agent.requested = False  # any sample answers a pending request
