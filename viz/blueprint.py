@@ -22,8 +22,13 @@ ERROR_RANGE_M = (0.0, 1.0)
 
 
 def _series(origin: str, name: str, *, y_range: tuple[float, float] | None = None,
-            contents: list[str] | None = None) -> rrb.TimeSeriesView:
-    kwargs = {"contents": contents} if contents is not None else {}
+            contents: list[str] | None = None, window_s: float | None = None) -> rrb.TimeSeriesView:
+    kwargs: dict = {"contents": contents} if contents is not None else {}
+    if window_s is not None:
+        # the last window_s seconds only: a frame draws a bounded number of points however long the run
+        kwargs["time_ranges"] = rrb.VisibleTimeRange(
+            E.SIM_TIME, start=rrb.TimeRangeBoundary.cursor_relative(seconds=-float(window_s)),
+            end=rrb.TimeRangeBoundary.cursor_relative(seconds=0.0))
     return rrb.TimeSeriesView(
         origin=origin,
         name=name,
@@ -116,6 +121,59 @@ def fleet_blueprint(
         # the error plot is taller: on its fixed 0-1 m range the viewer labels the 0.1 m ticks
         # only when they are about 20 px apart (its grid is decimal)
         rrb.Vertical(errors, distances, triggers, network, row_shares=[1.6, 1.0, 1.0, 1.0]),
+        column_shares=[3.0, 2.0],
+    )
+    return rrb.Blueprint(
+        layout,
+        rrb.TimePanel(timeline=E.SIM_TIME, state="collapsed"),
+        rrb.BlueprintPanel(state="collapsed"),
+        rrb.SelectionPanel(state="collapsed"),
+        auto_views=False,
+        auto_layout=False,
+    )
+
+
+def live_blueprint(
+    vessel_ids: Sequence[int],
+    *,
+    map_bounds: tuple[float, float, float, float] | None = None,
+    window_s: float = 30.0,
+) -> rrb.Blueprint:
+    """The lighter layout of a live stream (:class:`viz.logger.FleetLogger` with ``packed=True``).
+
+    The map and the event log as in :func:`fleet_blueprint`; on the right the
+    formation error (fixed 0-1 m range, 0.5 m bound), the neighbour distances,
+    the trigger raster and the network totals, each over the last
+    ``window_s`` seconds of simulation time. No tabs of detail plots: the live
+    stream does not carry them (the recording file does).
+
+    Parameters
+    ----------
+    vessel_ids : Sequence[int]
+        Ids of the vessels (rows of the trigger raster).
+    map_bounds : tuple of float, optional
+        As for :func:`fleet_blueprint`.
+    window_s : float
+        Time window of the plots (s of simulation time).
+
+    Returns
+    -------
+    rerun.blueprint.Blueprint
+        The live layout, time panel on ``sim_time``, side panels collapsed.
+    """
+    ids = sorted(int(i) for i in vessel_ids)
+    raster = (-0.5, max(ids) + 0.5) if ids else None
+    right = rrb.Vertical(
+        _series(E.ERRORS, "Formation error ‖e‖ (m), 0.5 m bound", y_range=ERROR_RANGE_M,
+                contents=[E.ERROR_NORM, E.ERROR_REFERENCE], window_s=window_s),
+        _series(E.DISTANCES, "Neighbour distances (m)", window_s=window_s),
+        _series(E.TRIGGERS, "Trigger instants (row = vessel, 0 = leader)", y_range=raster, window_s=window_s),
+        _series(E.NET_TOTAL, "Network totals (messages/s, dropped)", window_s=window_s),
+        row_shares=[1.6, 1.0, 1.0, 1.0],
+    )
+    layout = rrb.Horizontal(
+        rrb.Vertical(map_view(map_bounds), rrb.TextLogView(origin=E.EVENTS, name="Events"), row_shares=[9.0, 1.0]),
+        right,
         column_shares=[3.0, 2.0],
     )
     return rrb.Blueprint(

@@ -266,6 +266,19 @@ class ViewerOptions:
         )
 
     @property
+    def live(self) -> bool:
+        """Whether a viewer watches while the run goes (``--viewer``, ``--connect`` or ``--serve``)."""
+        return self.viewer or self.connect is not None or self.serve
+
+    def file_part(self) -> ViewerOptions:
+        """The same options without the live sinks (the recording file alone)."""
+        return ViewerOptions(rrd=self.rrd)
+
+    def live_part(self) -> ViewerOptions:
+        """The same options without the file (the live sinks alone)."""
+        return ViewerOptions(viewer=self.viewer, connect=self.connect, serve=self.serve, serve_port=self.serve_port)
+
+    @property
     def enabled(self) -> bool:
         """Whether the options send the data anywhere at all."""
         return self.rrd is not None or self.viewer or self.connect is not None or self.serve

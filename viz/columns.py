@@ -9,9 +9,9 @@ them with :func:`rerun.send_columns`, one chunk per entity per flush.
 Each entity has one *kind* (the archetype its rows use):
 
 ``scalars``  a 1-D float array per row (:class:`rerun.Scalars`);
-``points``   positions (M, 2) per row, optional labels (:class:`rerun.Points2D`);
+``points``   positions (M, 2) per row, optional labels or a :class:`Style` (:class:`rerun.Points2D`);
 ``arrows``   origins and vectors (M, 2) per row (:class:`rerun.Arrows2D`);
-``strips``   a list of polylines per row, optional RGBA colours (:class:`rerun.LineStrips2D`);
+``strips``   a list of polylines per row, optional RGBA colours or a :class:`Style` (:class:`rerun.LineStrips2D`);
 ``text``     one text line and level per row (:class:`rerun.TextLog`).
 
 Styles that do not change (colours, radii, draw order, series names) are
@@ -21,7 +21,7 @@ logged once, statically, by the caller; latest-at joins them with the rows.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 import rerun as rr
@@ -29,6 +29,24 @@ import rerun as rr
 from usvfleet.viz import entities as E
 
 KINDS = ("scalars", "points", "arrows", "strips", "text")
+
+
+class Style(NamedTuple):
+    """Per-instance style of one ``points`` or ``strips`` row (several layers packed in one entity).
+
+    Attributes
+    ----------
+    colors : array_like, shape (M, 4)
+        RGBA colour of each instance.
+    radii : array_like, shape (M,), optional
+        Radius of each instance (negative: UI points, constant on screen).
+    labels : sequence of str, optional
+        Label of each instance (``points`` only; "" for none).
+    """
+
+    colors: Any
+    radii: Any = None
+    labels: Any = None
 
 
 @dataclass
@@ -61,6 +79,11 @@ class ColumnBuffer:
         self._by_path: dict[str, _Rows] = {}
         self.rows = 0
         self.chunks_sent = 0
+
+    @property
+    def entities_pending(self) -> int:
+        """Entities with buffered rows: the chunks (messages) the next :meth:`flush` sends."""
+        return sum(1 for rows in self._by_path.values() if rows.t_s)
 
     def add(self, path: str, kind: str, t_s: float, step: int, data: Any, extra: Any = None) -> None:
         """Buffer one row of ``path`` (see the module docstring for ``data`` and ``extra`` per kind).
@@ -122,7 +145,9 @@ class ColumnBuffer:
             pos = [np.asarray(d, dtype=np.float32).reshape(-1, 2) for d in data]
             lengths = [len(p) for p in pos]
             flat = np.concatenate(pos) if pos else np.zeros((0, 2), np.float32)
-            if all(x is not None for x in extra):
+            if extra and all(isinstance(x, Style) for x in extra):
+                cols = rr.Points2D.columns(positions=flat, **_style_columns(extra)).partition(lengths)
+            elif all(x is not None for x in extra):
                 labels = [str(s) for x in extra for s in x]
                 cols = rr.Points2D.columns(positions=flat, labels=labels).partition(lengths)
             else:
@@ -137,7 +162,9 @@ class ColumnBuffer:
         elif kind == "strips":
             strips = [np.asarray(s, dtype=np.float32).reshape(-1, 2) for d in data for s in d]
             lengths = [len(d) for d in data]
-            if all(x is not None for x in extra):
+            if extra and all(isinstance(x, Style) for x in extra):
+                cols = rr.LineStrips2D.columns(strips=strips, **_style_columns(extra)).partition(lengths)
+            elif all(x is not None for x in extra):
                 colors = np.concatenate([np.asarray(x, dtype=np.uint8).reshape(-1, 4) for x in extra])
                 cols = rr.LineStrips2D.columns(strips=strips, colors=colors).partition(lengths)
             else:
@@ -146,3 +173,15 @@ class ColumnBuffer:
             levels = [str(x or "INFO") for x in extra]
             cols = rr.TextLog.columns(text=[str(d) for d in data], level=levels)
         self.rec.send_columns(path, indexes=indexes, columns=cols)
+
+
+def _style_columns(styles: list[Style]) -> dict[str, Any]:
+    """Flat colour, radius and label columns of several rows' :class:`Style` (fields all rows set)."""
+    out: dict[str, Any] = {
+        "colors": np.concatenate([np.asarray(x.colors, dtype=np.uint8).reshape(-1, 4) for x in styles])
+    }
+    if all(x.radii is not None for x in styles):
+        out["radii"] = np.concatenate([np.asarray(x.radii, dtype=np.float32).reshape(-1) for x in styles])
+    if all(x.labels is not None for x in styles):
+        out["labels"] = [str(label) for x in styles for label in x.labels]
+    return out

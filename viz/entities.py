@@ -27,6 +27,9 @@ Layout
 ``map/earth/trails/<k>``             trajectories, in pieces of
                                      :data:`TRAIL_PIECE_POINTS` points
 ``map/earth/layers/<name>``          extra layers (:meth:`FleetLogger.log_layer`)
+``map/earth/lines``                  live stream: slots, links, leader links, trigger
+                                     rings, drop crosses and the leader in one entity
+``map/earth/labels``                 live stream: the leader, vessel and time labels
 ``errors/norm``                      ‖eta_i − eta_id − eta_0‖ per vessel
 ``errors/norm_bound``                the 0.5 m reference line
 ``errors/log10``                     log10 of the same (decades of the error)
@@ -34,9 +37,12 @@ Layout
 ``distances/actual``                 neighbour distances, one series per edge
 ``distances/desired``                desired neighbour distances
 ``triggers/<id>``                    one row per trigger (value = id)
+``triggers/all``                     live stream: the same, one series per vessel
+                                     (leader first), NaN for the others
 ``inter_event/<id>``                 inter-event time at each trigger (s)
 ``indices/<id>``                     transmitted quantizer indices (s_x, s_y)
 ``network/...``                      per-link rates, drops, queue, latency
+``network/total/all``                live stream: sent/s, delivered/s, dropped
 ``events``                           text log
 
 Every temporal row carries the timelines :data:`SIM_TIME` (duration, seconds
@@ -73,6 +79,10 @@ HEADINGS = f"{EARTH}/headings"
 SLOTS = f"{EARTH}/slots"
 LINKS = f"{EARTH}/links"
 TRAILS = f"{EARTH}/trails"
+MAP_LINES = f"{EARTH}/lines"
+"""Live stream: the map's line layers packed in one entity (fewer chunks per flush)."""
+MAP_LABELS = f"{EARTH}/labels"
+"""Live stream: the map's labels packed in one entity."""
 TRAIL_PIECE_POINTS = 50
 """Points per trail piece; bounds the cost of re-logging a growing strip."""
 
@@ -83,6 +93,7 @@ DRAW_ORDER: dict[str, float] = {
     SLOTS: 3.0,
     LEADER_LINKS: 4.0,
     LINKS: 4.5,
+    MAP_LINES: 4.5,
     LAYERS: 1.5,  # background fields (the ocean current) under trails, links and vessels
     DROPS: 6.0,
     PINGS: 6.5,
@@ -92,6 +103,7 @@ DRAW_ORDER: dict[str, float] = {
     LEADER: 10.0,
     LEADER_LABEL: 10.0,
     VESSEL_LABELS: 10.5,
+    MAP_LABELS: 12.0,
     LEGEND: 11.0,
     TIME_LABEL: 12.0,
 }
@@ -110,6 +122,8 @@ DISTANCE_ACTUAL = f"{DISTANCES}/actual"
 DISTANCE_DESIRED = f"{DISTANCES}/desired"
 
 TRIGGERS = "triggers"
+TRIGGERS_ALL = f"{TRIGGERS}/all"
+"""Live stream: every trigger in one entity, one series (instance) per vessel, leader first."""
 INTER_EVENT = "inter_event"
 INDICES = "indices"
 
@@ -122,6 +136,8 @@ NET_DROPS = f"{NETWORK}/drops"
 NET_QUEUE = f"{NETWORK}/queue_max"
 NET_LATENCY = f"{NETWORK}/latency_ms"
 NET_TOTAL = f"{NETWORK}/total"
+NET_TOTAL_ALL = f"{NET_TOTAL}/all"
+"""Live stream: messages sent and delivered per second and cumulative drops, one entity."""
 
 EVENTS = "events"
 

@@ -19,6 +19,13 @@ holds the caller for long and writes recordings that load fast:
 * styles (colours, radii, draw order, labels, series names) are logged once,
   statically.
 
+A live viewer gets its own, lighter stream (``detail=False, packed=True``,
+:data:`LIVE_ENTITIES`): the detail plots are left out, the map's line layers
+and labels, the trigger rows and the network totals are packed into one entity
+each, and ``max_messages_per_s`` spaces the flushes so that a slow viewer
+receives a bounded number of chunks per second (each chunk is one message,
+and a software-rendered web viewer takes in only a few per frame).
+
 The map has fixed bounds (the whole run, from :meth:`FleetLogger.log_setup`),
 a grid with a scale, the simulation time, a legend, vessels above slots and
 links, links once per undirected pair, short-lived rings at a vessel that
@@ -44,8 +51,8 @@ import rerun as rr
 
 from usvfleet.viz import entities as E
 from usvfleet.viz import palette as P
-from usvfleet.viz.blueprint import fleet_blueprint
-from usvfleet.viz.columns import ColumnBuffer
+from usvfleet.viz.blueprint import fleet_blueprint, live_blueprint
+from usvfleet.viz.columns import ColumnBuffer, Style
 
 _EPS = 1e-9
 _LEVELS = {
@@ -82,6 +89,14 @@ VESSEL_POINT_UI = 6.0
 MAX_BUFFERED_ROWS = 50_000
 """Without a live sink, rows buffered before a flush (a 40 s paper run is about 12 000)."""
 
+# Packed layout (live stream): what each packed layer looks like, in the order it is drawn
+# (one entity has one draw order: the layers are stacked by their order in the batch)
+_PACKED_LINE_RADII_UI: dict[str, float] = {
+    E.SLOTS: 1.0, E.LEADER_LINKS: 1.0, E.LINKS: 1.5, E.DROPS: 2.0, E.PINGS: 1.5, E.LEADER: 1.5,
+}
+_PACKED_LINE_ORDER = sorted(_PACKED_LINE_RADII_UI, key=lambda path: E.DRAW_ORDER[path])
+_PACKED_LABEL_ORDER = (E.LEADER_LABEL, E.VESSEL_LABELS, E.TIME_LABEL)
+
 _CIRCLE = np.stack([np.cos(np.linspace(0, 2 * np.pi, 25)), np.sin(np.linspace(0, 2 * np.pi, 25))], axis=1)
 _DIAMOND = np.array([[1.0, 0.0], [0.0, 1.0], [-1.0, 0.0], [0.0, -1.0], [1.0, 0.0]])
 
@@ -110,6 +125,8 @@ class LoggerStats:
         Dropped messages marked on the map.
     flushes : int
         Buffer flushes (each sends one chunk per entity with rows).
+    chunks : int
+        Chunks (messages) sent by those flushes.
     """
 
     states_in: int = 0
@@ -121,6 +138,7 @@ class LoggerStats:
     events: int = 0
     drops: int = 0
     flushes: int = 0
+    chunks: int = 0
 
 
 def _parse_link_key(key: str) -> tuple[int, int] | None:
@@ -191,6 +209,24 @@ class FleetLogger:
         gives the fewest chunks).
     max_buffered_rows : int
         Flush when this many rows are buffered.
+    detail : bool
+        Log the detail plots (log10 and body-frame errors, inter-event times,
+        indices, per-sender and per-link network series). False keeps the map,
+        ‖e‖, distances, triggers, network totals and events (a live stream).
+    packed : bool
+        Pack the map's line layers (:data:`viz.entities.MAP_LINES`), its labels
+        (:data:`viz.entities.MAP_LABELS`), the triggers
+        (:data:`viz.entities.TRIGGERS_ALL`) and the network totals
+        (:data:`viz.entities.NET_TOTAL_ALL`) into one entity each: fewer
+        chunks per flush, the same picture.
+    max_messages_per_s : float or None
+        With ``flush_period_s``: wait longer between flushes when needed so that
+        the sinks get at most this many chunks per second on average (None: no
+        limit).
+    plot_window_s : float
+        With ``detail=False``: the plots of the live layout
+        (:func:`viz.blueprint.live_blueprint`) show this many seconds of
+        simulation time.
 
     Attributes
     ----------
@@ -218,11 +254,24 @@ class FleetLogger:
         send_blueprint: bool = True,
         flush_period_s: float | None = None,
         max_buffered_rows: int = MAX_BUFFERED_ROWS,
+        detail: bool = True,
+        packed: bool = False,
+        max_messages_per_s: float | None = None,
+        plot_window_s: float = 30.0,
     ) -> None:
         if map_period_s < 0 or scalar_period_s < 0:
             raise ValueError("map_period_s and scalar_period_s must be >= 0")
         if flush_period_s is not None and flush_period_s <= 0:
             raise ValueError("flush_period_s must be > 0 or None")
+        if max_messages_per_s is not None and max_messages_per_s <= 0:
+            raise ValueError("max_messages_per_s must be > 0 or None")
+        self.detail = bool(detail)
+        self.packed = bool(packed)
+        self.max_messages_per_s = max_messages_per_s
+        self.plot_window_s = float(plot_window_s)
+        self._frame_lines: dict[str, tuple[list[np.ndarray], list[Any], list[float]]] = {}
+        self._frame_labels: dict[str, tuple[np.ndarray, list[Any], list[str]]] = {}
+        self._trigger_ids: list[int] = []
         self.rec = rec
         self.map_period_s = float(map_period_s)
         self.scalar_period_s = float(scalar_period_s)
@@ -281,14 +330,22 @@ class FleetLogger:
 
     def _maybe_flush(self) -> None:
         now = time.monotonic()
-        due = self.flush_period_s is not None and now - self._last_flush_wall >= self.flush_period_s
+        due = False
+        if self.flush_period_s is not None:
+            wait_s = self.flush_period_s
+            if self.max_messages_per_s is not None:
+                # every entity with rows is one chunk: space the flushes so that the chunk rate holds
+                wait_s = max(wait_s, self.buffer.entities_pending / self.max_messages_per_s)
+            due = now - self._last_flush_wall >= wait_s
         if due or self.buffer.rows >= self.max_buffered_rows:
             self._flush_buffer(now)
 
     def _flush_buffer(self, now: float | None = None) -> None:
         if self.buffer.rows:
+            before = self.buffer.chunks_sent
             self.buffer.flush()
             self.stats.flushes += 1
+            self.stats.chunks += self.buffer.chunks_sent - before
         self._last_flush_wall = time.monotonic() if now is None else now
 
     # ----------------------------------------------------------------- setup
@@ -375,10 +432,16 @@ class FleetLogger:
                 )
             self._log_static_map()
             self._log_static_series()
-            for v in self._ids:
-                self._style_vessel(v)
+            if self.packed:
+                self._style_packed()
+            else:
+                for v in self._ids:
+                    self._style_vessel(v)
             if self.send_blueprint:
-                rec.send_blueprint(fleet_blueprint(self._ids, map_bounds=self._bounds))
+                if self.detail:
+                    rec.send_blueprint(fleet_blueprint(self._ids, map_bounds=self._bounds))
+                else:
+                    rec.send_blueprint(live_blueprint(self._ids, map_bounds=self._bounds, window_s=self.plot_window_s))
             self._row(
                 E.EVENTS, "text", 0.0, 0,
                 f"setup: scenario {scenario_name!r}, {len(self._ids)} vessels, "
@@ -520,8 +583,80 @@ class FleetLogger:
         else:
             self._desired_unique = np.zeros(0)
 
+    def _style_packed(self) -> None:
+        """Static styles of the packed entities (their per-instance colours come with every row)."""
+        rec = self.rec
+        rec.log(E.MAP_LINES, rr.LineStrips2D.from_fields(draw_order=E.DRAW_ORDER[E.MAP_LINES]), static=True)
+        rec.log(E.MAP_LABELS, rr.Points2D.from_fields(show_labels=True, draw_order=E.DRAW_ORDER[E.MAP_LABELS]),
+                static=True)
+        self._trigger_ids = [0] + [v for v in self._ids if v != 0]
+        colors = [P.vessel_color(v) if v > 0 else P.LEADER_PATH for v in self._trigger_ids]
+        rec.log(E.TRIGGERS_ALL, rr.SeriesPoints(colors=colors, names=[f"vessel {v}" if v > 0 else "leader"
+                                                                      for v in self._trigger_ids],
+                                                markers=["circle"] * len(colors), marker_sizes=[3.0] * len(colors)),
+                static=True)
+        rec.log(E.NET_TOTAL_ALL, rr.SeriesLines(names=["sent/s", "delivered/s", "dropped (cumulative)"],
+                                                colors=[P.TOTAL_SENT, P.TOTAL_DELIVERED, P.TOTAL_DROPPED],
+                                                widths=[2.0, 2.0, 2.0]), static=True)
+
+    def _lines(self, path: str, t: float, strips: list[np.ndarray], colors: list[Any] | None = None) -> None:
+        """One map frame's rows of a line layer: its own entity, or its part of the packed one."""
+        if not self.packed:
+            self._row(path, "strips", t, None, strips, colors)
+            return
+        n = len(strips)
+        if colors is None:
+            if path == E.LEADER:
+                colors = [_rgba(P.LEADER_OUTLINE), _rgba(P.LEADER_FILL)][:n]
+            elif path == E.SLOTS:
+                colors = [_rgba(P.vessel_color(v), 200) for v in self._ids][:n]
+            else:
+                colors = [_rgba(P.DROP_MARK)] * n
+        radii = [-_PACKED_LINE_RADII_UI[path]] * n
+        if path == E.LEADER and n == 2:
+            radii = [-3.0, -1.5]  # a dark outline under the light fill: visible on both themes
+        self._frame_lines[path] = (list(strips), list(colors), radii)
+
+    def _labels(self, path: str, t: float, positions: np.ndarray, labels: list[str] | None = None) -> None:
+        """One map frame's labels of a layer: its own entity, or its part of the packed one."""
+        pos = np.asarray(positions, dtype=float).reshape(-1, 2)
+        if not self.packed:
+            self._row(path, "points", t, None, pos, labels)
+            return
+        if path == E.VESSEL_LABELS:
+            colors, labels = [_rgba(P.vessel_color(v)) for v in self._ids], [str(v) for v in self._ids]
+        elif path == E.LEADER_LABEL:
+            colors, labels = [_rgba(P.LEADER_PATH)], ["leader"]
+        else:
+            colors = [_rgba(P.REFERENCE)] * len(pos)
+        self._frame_labels[path] = (pos, colors[: len(pos)], list(labels or [])[: len(pos)])
+
+    def _flush_packed_frame(self, t: float) -> None:
+        strips: list[np.ndarray] = []
+        colors: list[Any] = []
+        radii: list[float] = []
+        for path in _PACKED_LINE_ORDER:
+            if path in self._frame_lines:
+                s_, c_, r_ = self._frame_lines[path]
+                strips += s_
+                colors += c_
+                radii += r_
+        self._row(E.MAP_LINES, "strips", t, None, strips, Style(np.asarray(colors, np.uint8).reshape(-1, 4), radii))
+        pos, lcol, text = [], [], []
+        for path in _PACKED_LABEL_ORDER:
+            if path in self._frame_labels:
+                p_, c_, l_ = self._frame_labels[path]
+                pos.append(p_)
+                lcol += c_
+                text += l_
+        pts = np.concatenate(pos) if pos else np.zeros((0, 2))
+        self._row(E.MAP_LABELS, "points", t, None, pts,
+                  Style(np.asarray(lcol, np.uint8).reshape(-1, 4), [-0.5] * len(pts), text))
+        self._frame_lines.clear()
+        self._frame_labels.clear()
+
     def _style_vessel(self, v: int) -> None:
-        if v in self._styled:
+        if self.packed or v in self._styled:
             return
         self._styled.add(v)
         c = P.vessel_color(v) if v > 0 else P.LEADER_PATH
@@ -674,26 +809,26 @@ class FleetLogger:
         shown = np.where(ok[:, None], pos, np.nan)
         self._row(E.VESSELS, "points", t, None, shown)
         self._row(E.VESSEL_OUTLINES, "points", t, None, shown)
-        self._row(E.VESSEL_LABELS, "points", t, None, shown + self._label_offset)
+        self._labels(E.VESSEL_LABELS, t, shown + self._label_offset)
         if len(psi) == n:
             vec = HEADING_ARROW_M * np.stack([np.cos(psi), np.sin(psi)], axis=1)
             vec[~(ok & np.isfinite(psi))] = 0.0
             self._row(E.HEADINGS, "arrows", t, None, (np.nan_to_num(pos), vec))
         if np.isfinite(leader).all():
-            self._row(E.LEADER, "strips", t, None, [leader + (LEADER_DIAMOND_M + 0.15) * _DIAMOND,
-                                                  leader + LEADER_DIAMOND_M * _DIAMOND])
+            self._lines(E.LEADER, t, [leader + (LEADER_DIAMOND_M + 0.15) * _DIAMOND,
+                                      leader + LEADER_DIAMOND_M * _DIAMOND])
             # up and to the left: the vessel labels sit up and to the right (vessel 1 is on the leader)
-            self._row(E.LEADER_LABEL, "points", t, None, [leader + np.array([-2.5 * LEADER_DIAMOND_M,
-                                                                             LEADER_DIAMOND_M + 1.4])])
+            self._labels(E.LEADER_LABEL, t, [leader + np.array([-2.5 * LEADER_DIAMOND_M, LEADER_DIAMOND_M + 1.4])])
             if len(self._offsets) == n:
                 slots = leader[None, :] + self._offsets
-                self._row(E.SLOTS, "strips", t, None, [s + SLOT_RING_M * _CIRCLE for s in slots])
+                self._lines(E.SLOTS, t, [s + SLOT_RING_M * _CIRCLE for s in slots])
         self._log_links(t, pos, leader, link_state)
         self._log_marks(t, pos, leader)
         self._log_trails(t, pos, ok)
         x0, x1, y0, y1 = self._bounds if self._bounds is not None else (0.0, 1.0, 0.0, 1.0)
-        self._row(E.TIME_LABEL, "points", t, None, [[x0 + 0.5 * (x1 - x0), y1 - 0.03 * (y1 - y0)]],
-                  [f"t = {t:.1f} s"])
+        self._labels(E.TIME_LABEL, t, [[x0 + 0.5 * (x1 - x0), y1 - 0.03 * (y1 - y0)]], [f"t = {t:.1f} s"])
+        if self.packed:
+            self._flush_packed_frame(t)
 
     def _log_links(self, t: float, pos: np.ndarray, leader: np.ndarray, link_state: Mapping[str, str] | None) -> None:
         states: dict[tuple[int, int], str] = {}
@@ -713,7 +848,7 @@ class FleetLogger:
                 st = "delivering"
             strips.append(np.stack([a, b]))
             colors.append(_rgba(P.link_state_color(st)))
-        self._row(E.LINKS, "strips", t, None, strips, colors)
+        self._lines(E.LINKS, t, strips, colors)
         strips, colors = [], []
         for v in self._leader_links:
             a, b = self._where(0, pos, leader), self._where(v, pos, leader)
@@ -722,7 +857,7 @@ class FleetLogger:
             st = states.get((0, v), "delivering") if link_state else "delivering"
             strips.append(_arc(a, b, LEADER_LINK_BULGE))
             colors.append(_rgba(P.link_state_color(st), 200))
-        self._row(E.LEADER_LINKS, "strips", t, None, strips, colors)
+        self._lines(E.LEADER_LINKS, t, strips, colors)
 
     def _log_marks(self, t: float, pos: np.ndarray, leader: np.ndarray) -> None:
         self._pings = [(tp, v) for tp, v in self._pings if t - tp < PING_LIFETIME_S and tp <= t + _EPS]
@@ -742,7 +877,7 @@ class FleetLogger:
             rings.append(c + (r0 + (r1 - r0) * age) * _CIRCLE)
             base = P.vessel_color(v) if v > 0 else P.REFERENCE  # mid grey: shows on both themes
             colors.append(_rgba(base, int(255 * (1.0 - 0.7 * age))))
-        self._row(E.PINGS, "strips", t, None, rings, colors)
+        self._lines(E.PINGS, t, rings, colors)
         self._drops = [(td, s, d) for td, s, d in self._drops if t - td < DROP_LIFETIME_S]
         crosses = []
         for _, s, d in self._drops:
@@ -752,7 +887,7 @@ class FleetLogger:
             c = a + 0.35 * (b - a)  # on the sender's side: which direction lost it
             h = DROP_CROSS_M
             crosses += [np.array([c + [-h, -h], c + [h, h]]), np.array([c + [-h, h], c + [h, -h]])]
-        self._row(E.DROPS, "strips", t, None, crosses)
+        self._lines(E.DROPS, t, crosses)
 
     def _log_trails(self, t: float, pos: np.ndarray, ok: np.ndarray) -> None:
         if len(self._trail) != len(pos):
@@ -778,10 +913,11 @@ class FleetLogger:
         err = np.asarray(errors_m, dtype=float).reshape(-1, 2)
         norm = np.hypot(err[:, 0], err[:, 1])
         self._row(E.ERROR_NORM, "scalars", t, None, norm)
-        with np.errstate(divide="ignore"):
-            self._row(E.ERROR_LOG, "scalars", t, None, np.log10(np.maximum(norm, 1e-6)))
+        if self.detail:
+            with np.errstate(divide="ignore"):
+                self._row(E.ERROR_LOG, "scalars", t, None, np.log10(np.maximum(norm, 1e-6)))
         self._row(E.ERROR_REFERENCE, "scalars", t, None, [ERROR_BOUND_M])
-        if body_errors_m is not None:
+        if body_errors_m is not None and self.detail:
             body = np.asarray(body_errors_m, dtype=float).reshape(-1, 2)
             self._row(E.ERROR_SURGE, "scalars", t, None, body[:, 0].copy())
             self._row(E.ERROR_SWAY, "scalars", t, None, body[:, 1].copy())
@@ -868,10 +1004,16 @@ class FleetLogger:
             v = int(vessel_id)
             self._style_vessel(v)
             t = float(t_s)
-            self._row(E.trigger_path(v), "scalars", t, step, [float(v)])
-            if inter_event_s is not None:
+            if self.packed and v in self._trigger_ids:
+                # one series per vessel in one entity: NaN for the vessels that did not trigger
+                row = np.full(len(self._trigger_ids), np.nan)
+                row[self._trigger_ids.index(v)] = float(v)
+                self._row(E.TRIGGERS_ALL, "scalars", t, step, row)
+            else:
+                self._row(E.trigger_path(v), "scalars", t, step, [float(v)])
+            if inter_event_s is not None and self.detail:
                 self._row(E.inter_event_path(v), "scalars", t, step, [float(inter_event_s)])
-            if index_xy is not None:
+            if index_xy is not None and self.detail:
                 self._row(E.indices_path(v), "scalars", t, step, [float(index_xy[0]), float(index_xy[1])])
             self._pings.append((t, v))
             self.stats.triggers += 1
@@ -957,7 +1099,7 @@ class FleetLogger:
                     new_drops[key] = int(cur - before)
             if new_drops:
                 self.log_drops(t, new_drops)
-            if order and dt > 0:
+            if order and dt > 0 and self.detail:
                 for path, field in _SENDER_RATE_FIELDS.items():
                     per_sender = dict.fromkeys(self._senders, 0.0)
                     for key in order:
@@ -968,7 +1110,7 @@ class FleetLogger:
                         prev = self._prev_links.get(key, {})
                         per_sender[pair[0]] += (float(cur[field]) - float(prev.get(field, 0.0))) / dt
                     self._row(path, "scalars", t, step, [per_sender[s] for s in self._senders])
-            if order:
+            if order and self.detail:
                 queue = [float(links.get(k, {}).get("queue_max", links.get(k, {}).get("queue_depth", math.nan)))
                          for k in order]
                 latency = []
@@ -981,7 +1123,9 @@ class FleetLogger:
                     total_r = float(sum((links.get(k, {}).get("dropped") or {}).get(r, 0) for k in order))
                     self._row(E.drops_path(r), "scalars", t, step, [total_r])
             total = counters.get("total") or {}
-            if total:
+            if total and self.packed:
+                self._log_totals_packed(t, step, total, dt)
+            elif total:
                 for field, name in _TOTAL_FIELDS.items():
                     if field in total and dt > 0:
                         r_ = (float(total[field]) - float(self._prev_total.get(field, 0.0))) / dt
@@ -1001,7 +1145,20 @@ class FleetLogger:
             self.stats.link_frames += 1
             self._maybe_flush()
 
+    def _log_totals_packed(self, t: float, step: int | None, total: Mapping[str, Any], dt: float) -> None:
+        """Messages sent and delivered per second and the cumulative drops, as one entity (live stream)."""
+        if dt <= 0:
+            return
+        rates = [(float(total[f]) - float(self._prev_total.get(f, 0.0))) / dt if f in total else math.nan
+                 for f in ("sent", "delivered")]
+        dropped = total.get("dropped")
+        n_dropped = float(sum(dropped.values())) if isinstance(dropped, Mapping) else (
+            math.nan if dropped is None else float(dropped))
+        self._row(E.NET_TOTAL_ALL, "scalars", t, step, rates + [n_dropped])
+
     def _style_links(self) -> None:
+        if not self.detail:
+            return  # the live stream has the totals only (styled once in _style_packed)
         rec = self.rec
         colors = [P.vessel_color(s) if s > 0 else P.LEADER_PATH for s in self._senders]
         who = [str(s) if s > 0 else "leader" for s in self._senders]

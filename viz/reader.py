@@ -45,7 +45,8 @@ class RecordingSummary:
         Static rows per entity path.
     trigger_events : int
         Temporal rows under ``/triggers/<id>`` for vessel ids >= 1: one per
-        logged trigger.
+        logged trigger (in a live stream's packed ``/triggers/all``: one per
+        finite value >= 1).
     triggers_per_vessel : dict[int, int]
         The same count per vessel id.
     leader_broadcasts : int
@@ -99,6 +100,22 @@ def _int_range(col: pa.Array | pa.ChunkedArray) -> tuple[int, int] | None:
     if len(arr) == 0:
         return None
     return int(arr.min().astype(np.int64)), int(arr.max().astype(np.int64))
+
+
+def _count_packed_triggers(batch: pa.RecordBatch, summary: RecordingSummary) -> None:
+    """Count the rows of ``triggers/all`` (live stream): each finite value is one trigger of that vessel."""
+    col = next((n for n in batch.schema.names if n.endswith("Scalars:scalars")), None)
+    if col is None:
+        return
+    for row in batch.column(col).to_pylist():
+        for value in row or ():
+            if value is None or not np.isfinite(value):
+                continue
+            vid = int(round(value))
+            if vid == 0:
+                summary.leader_broadcasts += 1
+            else:
+                summary.triggers_per_vessel[vid] = summary.triggers_per_vessel.get(vid, 0) + 1
 
 
 def read_recording(path: str | Path) -> RecordingSummary:
@@ -157,6 +174,8 @@ def read_recording(path: str | Path) -> RecordingSummary:
                 summary.leader_broadcasts += chunk.num_rows
             else:
                 summary.triggers_per_vessel[vid] = summary.triggers_per_vessel.get(vid, 0) + chunk.num_rows
+        elif ent == "/" + E.TRIGGERS_ALL:
+            _count_packed_triggers(chunk.to_record_batch(), summary)
         names = chunk.timeline_names
         timelines.update(names)
         if E.SIM_TIME in names or E.STEP in names:

@@ -132,7 +132,8 @@ def _start_viewer() -> tuple[str, int]:
     return f"rerun+http://{LOOPBACK}:{port}/proxy", proc.pid
 
 
-def open_recording(app_id: str, recording_id: str, options: ViewerOptions) -> FleetRecording:
+def open_recording(app_id: str, recording_id: str, options: ViewerOptions, *,
+                   serve_memory_limit: str = "1GiB", serve_newest_first: bool = False) -> FleetRecording:
     """Create a recording stream connected to every sink in ``options``.
 
     Parameters
@@ -145,6 +146,13 @@ def open_recording(app_id: str, recording_id: str, options: ViewerOptions) -> Fl
         (:func:`recording_id_for`).
     options : ViewerOptions
         Sinks to use; several at once are allowed (file + viewer + server).
+    serve_memory_limit : str
+        With ``options.serve``: how much the server keeps for viewers that
+        join later (e.g. ``"64MiB"``, ``"5%"``); beyond it the oldest temporal
+        data is dropped (static data never).
+    serve_newest_first : bool
+        With ``options.serve``: a viewer that joins mid-run gets what is
+        newest first (and the backlog after it), so it shows the present at once.
 
     Returns
     -------
@@ -179,7 +187,7 @@ def open_recording(app_id: str, recording_id: str, options: ViewerOptions) -> Fl
     rec.connect_url = None
     rec.viewer_pid = None
     rec.flush_hooks = []
-    rec.live = bool(options.viewer or options.connect or options.serve)
+    rec.live = options.live
     if not options.enabled:
         return rec
 
@@ -199,7 +207,8 @@ def open_recording(app_id: str, recording_id: str, options: ViewerOptions) -> Fl
     server: rr.GrpcServerSink | None = None
     if options.serve:
         port = options.serve_port if options.serve_port is not None else free_loopback_port()
-        server = rr.GrpcServerSink(bind_ip=LOOPBACK, port=port)
+        server = rr.GrpcServerSink(bind_ip=LOOPBACK, port=port, server_memory_limit=serve_memory_limit,
+                                   newest_first=serve_newest_first)
         sinks.append(server)
     rec.set_sinks(*sinks)
     if server is not None:

@@ -147,8 +147,24 @@ DEFAULTS: dict[str, Any] = {
     # optimize); give up after this many seconds of wall time and keep it as written
     "viz.optimize_timeout_s": 30.0,
     # with a live viewer, buffered columns are sent every this many seconds of wall time (one message
-    # per entity each time, ~60 for a paper run: a viewer must ingest them faster than they come)
+    # per entity each time: a viewer must ingest them faster than they come)
     "viz.live_flush_s": 2.0,
+    # what a live viewer (--serve, --connect, --viewer) gets: "decimated" (its own lighter stream:
+    # the map at viz.live_map_period_s, plots at viz.live_scalar_period_s, no detail plots, layers
+    # packed into few entities, at most viz.live_max_messages_per_s chunks per second; the .rrd file
+    # keeps everything at full rate) or "full" (the file's stream itself, ~60 chunks per flush)
+    "viz.live_stream": "decimated",
+    "viz.live_map_period_s": 0.5,
+    "viz.live_scalar_period_s": 0.25,
+    # a software-rendered web viewer takes in one or a few messages per frame (its frame takes ~1 s
+    # on a 2-core machine without a GPU)
+    "viz.live_max_messages_per_s": 3.0,
+    # the live plots show the last this many seconds of simulation time (a frame's cost stays bounded)
+    "viz.live_window_s": 30.0,
+    # the gRPC server keeps this much for viewers that join later (oldest temporal data dropped
+    # first, static data never) and sends a joining viewer the newest data first
+    "viz.live_server_memory": "256MiB",
+    "viz.live_newest_first": True,
     # nice increment of the viz process: it yields the cores to the processes of the clock
     "viz.nice": 10,
 }

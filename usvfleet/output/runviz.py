@@ -29,19 +29,45 @@ CURRENT_LAYER = "current"
 
 
 class RunViz:
-    """Rerun logging of one run (see module docstring)."""
+    """Rerun logging of one run (see module docstring).
+
+    With a live viewer and ``viz.live_stream = "decimated"`` (the default) the
+    run is logged twice: in full to the recording file (``log``, ``rec``) and,
+    decimated and packed, to the live sinks (``live_log``, ``live_rec``: the
+    same application and recording id), so that a slow viewer keeps up.
+    """
 
     def __init__(self, sc: Scenario, options: ViewerOptions, run_name: str, fp: FleetParams | None = None,
                  map_period_s: float | None = None) -> None:
         self.fp = fp or resolve(sc)
-        self.rec = open_recording(APP_ID, recording_id_for(run_name), options)
+        rid = recording_id_for(run_name)
+        split = options.live and str(defaults.get("viz.live_stream")) == "decimated"
+        live_flush_s = float(defaults.get("viz.live_flush_s"))
+        self.rec = open_recording(APP_ID, rid, options.file_part() if split else options)
         live = bool(getattr(self.rec, "live", False))
         self.log = FleetLogger(
             self.rec,
             map_period_s=defaults.get("viz.map_period_s") if map_period_s is None else map_period_s,
             scalar_period_s=defaults.get("viz.scalar_period_s"),
-            flush_period_s=defaults.get("viz.live_flush_s") if live else None,
+            flush_period_s=live_flush_s if live else None,
         )
+        self.live_rec = None
+        self.live_log: FleetLogger | None = None
+        if split:
+            self.live_rec = open_recording(APP_ID, rid, options.live_part(),
+                                           serve_memory_limit=str(defaults.get("viz.live_server_memory")),
+                                           serve_newest_first=bool(defaults.get("viz.live_newest_first")))
+            self.live_log = FleetLogger(
+                self.live_rec,
+                map_period_s=float(defaults.get("viz.live_map_period_s")),
+                scalar_period_s=float(defaults.get("viz.live_scalar_period_s")),
+                flush_period_s=live_flush_s,
+                detail=False,
+                packed=True,
+                max_messages_per_s=float(defaults.get("viz.live_max_messages_per_s")),
+                plot_window_s=float(defaults.get("viz.live_window_s")),
+            )
+        self.loggers = [lg for lg in (self.log, self.live_log) if lg is not None and lg.enabled]
         self.link_stats_period_s = float(defaults.get("viz.link_stats_period_s"))
         self.offsets = np.array([vp.offset_m for vp in self.fp.vessels])
         self.last_trigger: dict[int, float] = {}
@@ -66,26 +92,39 @@ class RunViz:
             text = f"ocean current ({c.speed_mps:g} m/s"
             text += f" ± {c.variation_mps:g})" if c.variation_mps else ")"
             legend.append((text, palette.CURRENT))
-        self.log.log_setup(
-            vessel_ids=[vp.id for vp in self.fp.vessels],
-            offsets_m={vp.id: vp.offset_m for vp in self.fp.vessels},
-            edges=edges,
-            leader_links=[vp.id for vp in self.fp.vessels if vp.sees_leader],
-            leader_path_xy=path_xy,
-            desired_distance_m=desired,
-            scenario_name=sc.name,
-            map_bounds=bounds,
-            legend_arrows=legend,
-        )
-        self.log.log_event(0.0, f"run {run_name} started: {self.fp.n} vessels, scenario {sc.name!r}", step=0)
+        for lg in self.loggers:
+            lg.log_setup(
+                vessel_ids=[vp.id for vp in self.fp.vessels],
+                offsets_m={vp.id: vp.offset_m for vp in self.fp.vessels},
+                edges=edges,
+                leader_links=[vp.id for vp in self.fp.vessels if vp.sees_leader],
+                leader_path_xy=path_xy,
+                desired_distance_m=desired,
+                scenario_name=sc.name,
+                map_bounds=bounds,
+                legend_arrows=legend,
+            )
+        self.event(0.0, f"run {run_name} started: {self.fp.n} vessels, scenario {sc.name!r}", step=0)
 
     @property
     def rrd_path(self) -> Path | None:
         return getattr(self.rec, "rrd_path", None)
 
+    @property
+    def served_url(self) -> str | None:
+        """The live stream's gRPC URL (``--serve``), else None."""
+        for rec in (self.live_rec, self.rec):
+            if rec is not None and getattr(rec, "served_url", None):
+                return rec.served_url
+        return None
+
     def state_due(self, t_s: float) -> bool:
-        """Whether the logger would take a state frame at ``t_s`` (skip building it otherwise)."""
-        return self.log.state_due(t_s)
+        """Whether a logger would take a state frame at ``t_s`` (skip building it otherwise)."""
+        return any(lg.state_due(t_s) for lg in self.loggers)
+
+    def flush(self) -> None:
+        """Send what the recording file's logger buffered (a checkpoint; the live stream keeps its own pace)."""
+        self.log.flush()
 
     def state(self, k: int, t_s: float, positions_m: np.ndarray, headings_rad: np.ndarray,
               leader_xy: tuple[float, float], link_state: dict[str, str] | None = None) -> None:
@@ -93,18 +132,20 @@ class RunViz:
         err = positions_m - self.offsets - np.asarray(leader_xy)[None, :]
         c, s = np.cos(headings_rad), np.sin(headings_rad)
         body = np.stack([c * err[:, 0] + s * err[:, 1], -s * err[:, 0] + c * err[:, 1]], axis=1)
-        if self.current.active and self.log.map_due(t_s):
-            # uniform in space: the same arrow on a lattice over the map, as long as the drift in
-            # viz.current_arrow_s (the plant's current at this time, as the vessels feel it)
-            vec = self.current_arrow_s * np.asarray(self.current.velocity(t_s), dtype=float)
-            self.log.log_layer(CURRENT_LAYER, t_s, origins_m=self.current_origins,
-                               vectors_m=np.repeat(vec[None, :], len(self.current_origins), axis=0), step=k)
-        self.log.log_state(t_s, k, positions_m, headings_rad, leader_xy, err, body, link_state)
+        for lg in self.loggers:
+            if self.current.active and lg.map_due(t_s):
+                # uniform in space: the same arrow on a lattice over the map, as long as the drift in
+                # viz.current_arrow_s (the plant's current at this time, as the vessels feel it)
+                vec = self.current_arrow_s * np.asarray(self.current.velocity(t_s), dtype=float)
+                lg.log_layer(CURRENT_LAYER, t_s, origins_m=self.current_origins,
+                             vectors_m=np.repeat(vec[None, :], len(self.current_origins), axis=0), step=k)
+            lg.log_state(t_s, k, positions_m, headings_rad, leader_xy, err, body, link_state)
 
     def trigger(self, t_s: float, vessel_id: int, index_xy: tuple[int, int] | None, step: int | None = None) -> None:
         prev = self.last_trigger.get(vessel_id)
         self.last_trigger[vessel_id] = t_s
-        self.log.log_trigger(t_s, vessel_id, None if prev is None else t_s - prev, index_xy, step=step)
+        for lg in self.loggers:
+            lg.log_trigger(t_s, vessel_id, None if prev is None else t_s - prev, index_xy, step=step)
 
     def link_stats_due(self, t_s: float) -> bool:
         """Whether a link-counter snapshot is wanted at ``t_s`` (they cost a little to build)."""
@@ -114,14 +155,17 @@ class RunViz:
         return False
 
     def link_stats(self, t_s: float, counters: dict[str, Any], step: int | None = None) -> None:
-        self.log.log_link_stats(t_s, counters, step=step)
+        for lg in self.loggers:
+            lg.log_link_stats(t_s, counters, step=step)
 
     def event(self, t_s: float, text: str, level: str = "INFO", step: int | None = None) -> None:
-        self.log.log_event(t_s, text, level, step=step)
+        for lg in self.loggers:
+            lg.log_event(t_s, text, level, step=step)
 
     def layer(self, name: str, t_s: float, origins_m: np.ndarray, vectors_m: np.ndarray, **style: Any) -> None:
         """Arrows on an extra map layer (see :meth:`viz.logger.FleetLogger.log_layer`)."""
-        self.log.log_layer(name, t_s, origins_m=origins_m, vectors_m=vectors_m, **style)
+        for lg in self.loggers:
+            lg.log_layer(name, t_s, origins_m=origins_m, vectors_m=vectors_m, **style)
 
     def close(self) -> None:
         """Send what is buffered, close the sinks, and compact the file if it was flushed in pieces.
@@ -131,6 +175,9 @@ class RunViz:
         to about one per entity (a paper fleet run: 2,497 -> 185 chunks in
         about 1 s), so that it loads fast. A failed compaction keeps the file.
         """
+        if self.live_log is not None and self.live_rec is not None:
+            self.live_log.flush()
+            close_recording(self.live_rec)
         self.log.flush()
         close_recording(self.rec)
         path = self.rrd_path

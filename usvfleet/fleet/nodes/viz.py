@@ -65,14 +65,15 @@ def main(argv: list[str] | None = None) -> int:
         done = False
         link_state: dict[str, str] | None = None
         # the recording reaches the file at least this often; every flush is one message per entity
-        # to every sink, and a web viewer on a slow machine ingests a few messages per frame: with a
-        # live viewer, flush no more often than the logger's live period (viz.live_flush_s)
+        # to every sink of the file's stream, and a web viewer on a slow machine ingests a few messages
+        # per frame: when a live viewer shares that stream (viz.live_stream = "full"), flush no more
+        # often than the logger's live period (viz.live_flush_s). A decimated live stream keeps its own pace.
         live = bool(getattr(viz.rec, "live", False))
         checkpoint = Periodic(max(float(defaults.get("fleet.checkpoint_s")), float(defaults.get("viz.live_flush_s")))
                               if live else None)
         while not done and not fp.stop.is_set():
             if checkpoint.due():
-                viz.log.flush()
+                viz.flush()
             batch = [fp.inbox.get()]
             fp.mark_clock("start")  # first sample: the clock runs (only the first call counts)
             while True:  # drain what is queued
