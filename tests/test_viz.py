@@ -70,7 +70,7 @@ def _trigger_schedule(seed: int = 7) -> list[tuple[float, int, float | None, tup
     return out
 
 
-def log_synthetic_run(rec: rr.RecordingStream, *, link_stats: bool = True) -> SyntheticRun:
+def log_synthetic_run(rec: rr.RecordingStream, *, link_stats: bool = True, **logger_kwargs: object) -> SyntheticRun:
     """Log a 5-vessel, 20 s run at a 10 ms step with a known number of triggers.
 
     Parameters
@@ -79,13 +79,15 @@ def log_synthetic_run(rec: rr.RecordingStream, *, link_stats: bool = True) -> Sy
         Destination.
     link_stats : bool
         Also log link statistics every 0.1 s.
+    **logger_kwargs
+        Passed to :class:`FleetLogger` (e.g. the live stream's ``detail=False, packed=True``).
 
     Returns
     -------
     SyntheticRun
         Counts of what was logged.
     """
-    lg = FleetLogger(rec)
+    lg = FleetLogger(rec, **logger_kwargs)  # type: ignore[arg-type]
     tt = np.linspace(0.0, DURATION, 401)
     lg.log_setup(IDS, OFFSETS, EDGES, IDS, np.c_[tt, 5 * np.sin(0.1 * tt)], {"1-2": math.sqrt(50)}, "synthetic")
     lg.log_event(0.0, "start", "INFO")
@@ -365,6 +367,101 @@ def test_live_logger_flushes_by_wall_time(tmp_path: Path) -> None:
     close_recording(rec)
     assert lg.stats.flushes >= 3
     assert read_recording(out).trigger_events == 3
+
+
+def _temporal_entities(path: Path) -> dict[str, int]:
+    """Chunks per entity with temporal rows (what each flush sends one message for)."""
+    out: dict[str, int] = {}
+    for chunk in RrdReader(path).stream():
+        if not chunk.is_static and chunk.num_rows and chunk.entity_path != "/__properties":
+            out[chunk.entity_path] = out.get(chunk.entity_path, 0) + 1
+    return out
+
+
+def test_live_stream_is_packed_and_decimated(tmp_path: Path, run_rrd: tuple[Path, SyntheticRun]) -> None:
+    """The live stream: a third of the entities, the same triggers, every map layer in the packed rows."""
+    full_path, full_run = run_rrd
+    out = tmp_path / "live.rrd"
+    rec = open_recording("usvfleet", "live-packed", ViewerOptions(rrd=out))
+    run = log_synthetic_run(rec, map_period_s=0.5, scalar_period_s=0.25, detail=False, packed=True)
+    close_recording(rec)
+    verify_recording(out)
+    live, full = read_recording(out), read_recording(full_path)
+    assert live.trigger_events == full.trigger_events == run.triggers
+    assert live.triggers_per_vessel == run.triggers_per_vessel
+    live_entities, full_entities = _temporal_entities(out), _temporal_entities(full_path)
+    assert len(live_entities) <= 14 and len(full_entities) >= 3 * len(live_entities), (live_entities, full_entities)
+    for gone in ("/errors/log10", "/errors/body/surge", "/inter_event/1", "/indices/1", "/triggers/1",
+                 "/network/messages_per_s/sent", "/network/queue_max", "/map/earth/links", "/map/earth/slots"):
+        assert gone not in live_entities
+    assert run.stats.map_frames == int(DURATION / 0.5) + 1
+    assert run.stats.scalar_frames == int(DURATION / 0.25) + 1
+    # one packed map row holds every line layer: 5 slot rings, 4 links, 5 leader arcs and the diamond (2)
+    strips = _rows_of(out, "/map/earth/lines", "LineStrips2D:strips")
+    colors = _rows_of(out, "/map/earth/lines", "LineStrips2D:colors")
+    radii = _rows_of(out, "/map/earth/lines", "LineStrips2D:radii")
+    assert len(strips) == run.stats.map_frames
+    assert all(len(s_) >= 16 for s_ in strips)
+    assert all(len(s_) == len(c_) == len(r_) for s_, c_, r_ in zip(strips, colors, radii))
+    labels = _rows_of(out, "/map/earth/labels", "Points2D:labels")
+    assert labels[-1][0] == "leader" and labels[-1][1:6] == ["1", "2", "3", "4", "5"]
+    assert labels[-1][6] == f"t = {run.last_t:.1f} s"
+    totals = _rows_of(out, "/network/total/all", "Scalars:scalars")
+    assert totals and all(len(r) == 3 for r in totals)
+    # the same picture: after the 5 slot rings and the 5 leader arcs (drawn first), the 4 links carry
+    # the state colours of the full layout's links (1->2 lossy, 1-3 down from 8 to 9 s)
+    full_links = _rows_of(full_path, "/map/earth/links", "LineStrips2D:colors")
+    assert {c for r in colors for c in r[10:14]} == {c for r in full_links for c in r}
+
+
+def test_live_flushes_keep_the_message_rate(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """With max_messages_per_s a flush waits until the chunks it sends fit the rate (a fake wall clock)."""
+    import usvfleet.viz.logger as L
+
+    now = [1000.0]
+    monkeypatch.setattr(L.time, "monotonic", lambda: now[0])
+    rec = open_recording("usvfleet", "live-rate", ViewerOptions(rrd=tmp_path / "rate.rrd"))
+    lg = FleetLogger(rec, map_period_s=0.5, scalar_period_s=0.25, flush_period_s=1.0, detail=False, packed=True,
+                     max_messages_per_s=2.0)
+    lg.log_setup(IDS, OFFSETS, EDGES, IDS, np.zeros((2, 2)), {}, "rate")
+    pos = np.array([OFFSETS[v] for v in IDS], dtype=float)
+    for k in range(200):  # 100 s of wall time, a frame every 0.5 s
+        now[0] += 0.5
+        lg.log_state(0.5 * k, k, pos, np.zeros(5), (0.0, 0.0), np.zeros((5, 2)), None, None)
+        lg.log_trigger(0.5 * k, 1 + k % 5, None, None)
+    chunks_before_close = lg.stats.chunks
+    close_recording(rec)
+    assert lg.stats.flushes >= 10
+    # a flush every 1 s would have sent about 100 x 10 chunks; the rate holds it to 2 per second
+    assert chunks_before_close <= 2.0 * 100 + 20, (chunks_before_close, lg.stats.flushes)
+    assert read_recording(tmp_path / "rate.rrd").trigger_events == 200
+
+
+def test_run_viz_sends_a_live_viewer_its_own_stream(tmp_path: Path) -> None:
+    """--serve with --rrd: the file gets the full layout, the server the packed one; "full" is one stream."""
+    from usvfleet.config import defaults as D
+    from usvfleet.config.scenario import load
+    from usvfleet.output.runviz import RunViz
+
+    sc = load("paper")
+    opts = ViewerOptions(rrd=tmp_path / "file.rrd", serve=True)
+    viz = RunViz(sc, opts, run_name="split")
+    try:
+        assert viz.live_log is not None and viz.live_log.packed and not viz.live_log.detail
+        assert viz.served_url and viz.served_url.startswith("rerun+http://127.0.0.1:")
+        assert not getattr(viz.rec, "live", True) and viz.log.flush_period_s is None
+    finally:
+        viz.close()
+    assert "/errors/log10" in read_recording(tmp_path / "file.rrd").entity_paths
+    D.set_defaults(viz__live_stream="full")
+    try:
+        viz = RunViz(sc, ViewerOptions(rrd=tmp_path / "one.rrd", serve=True), run_name="one")
+        try:
+            assert viz.live_log is None and viz.rec.live and viz.log.flush_period_s is not None
+        finally:
+            viz.close()
+    finally:
+        D.reset_defaults()
 
 
 # ---------------------------------------------------------------- blueprint

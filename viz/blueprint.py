@@ -162,12 +162,12 @@ def live_blueprint(
         The live layout, time panel on ``sim_time``, side panels collapsed.
     """
     ids = sorted(int(i) for i in vessel_ids)
-    raster = (-0.5, max(ids) + 0.5) if ids else None
+    raster = (min(ids) - 0.5, max(ids) + 0.5) if ids else None
     right = rrb.Vertical(
         _series(E.ERRORS, "Formation error ‖e‖ (m), 0.5 m bound", y_range=ERROR_RANGE_M,
                 contents=[E.ERROR_NORM, E.ERROR_REFERENCE], window_s=window_s),
         _series(E.DISTANCES, "Neighbour distances (m)", window_s=window_s),
-        _series(E.TRIGGERS, "Trigger instants (row = vessel, 0 = leader)", y_range=raster, window_s=window_s),
+        _series(E.TRIGGERS, "Trigger instants (row = vessel)", y_range=raster, window_s=window_s),
         _series(E.NET_TOTAL, "Network totals (messages/s, dropped)", window_s=window_s),
         row_shares=[1.6, 1.0, 1.0, 1.0],
     )

@@ -38,7 +38,7 @@ Layout
 ``distances/desired``                desired neighbour distances
 ``triggers/<id>``                    one row per trigger (value = id)
 ``triggers/all``                     live stream: the same, one series per vessel
-                                     (leader first), NaN for the others
+                                     (leader broadcasts stay in ``triggers/0``), NaN for the others
 ``inter_event/<id>``                 inter-event time at each trigger (s)
 ``indices/<id>``                     transmitted quantizer indices (s_x, s_y)
 ``network/...``                      per-link rates, drops, queue, latency
@@ -123,7 +123,7 @@ DISTANCE_DESIRED = f"{DISTANCES}/desired"
 
 TRIGGERS = "triggers"
 TRIGGERS_ALL = f"{TRIGGERS}/all"
-"""Live stream: every trigger in one entity, one series (instance) per vessel, leader first."""
+"""Live stream: every vessel's triggers in one entity, one series (instance) per vessel."""
 INTER_EVENT = "inter_event"
 INDICES = "indices"
 

@@ -589,10 +589,10 @@ class FleetLogger:
         rec.log(E.MAP_LINES, rr.LineStrips2D.from_fields(draw_order=E.DRAW_ORDER[E.MAP_LINES]), static=True)
         rec.log(E.MAP_LABELS, rr.Points2D.from_fields(show_labels=True, draw_order=E.DRAW_ORDER[E.MAP_LABELS]),
                 static=True)
-        self._trigger_ids = [0] + [v for v in self._ids if v != 0]
-        colors = [P.vessel_color(v) if v > 0 else P.LEADER_PATH for v in self._trigger_ids]
-        rec.log(E.TRIGGERS_ALL, rr.SeriesPoints(colors=colors, names=[f"vessel {v}" if v > 0 else "leader"
-                                                                      for v in self._trigger_ids],
+        # the vessels only: a leader broadcast keeps its own entity (triggers/0), below the raster's range
+        self._trigger_ids = [v for v in self._ids if v > 0]
+        colors = [P.vessel_color(v) for v in self._trigger_ids]
+        rec.log(E.TRIGGERS_ALL, rr.SeriesPoints(colors=colors, names=[f"vessel {v}" for v in self._trigger_ids],
                                                 markers=["circle"] * len(colors), marker_sizes=[3.0] * len(colors)),
                 static=True)
         rec.log(E.NET_TOTAL_ALL, rr.SeriesLines(names=["sent/s", "delivered/s", "dropped (cumulative)"],
@@ -656,7 +656,7 @@ class FleetLogger:
         self._frame_labels.clear()
 
     def _style_vessel(self, v: int) -> None:
-        if self.packed or v in self._styled:
+        if (self.packed and v > 0) or v in self._styled:
             return
         self._styled.add(v)
         c = P.vessel_color(v) if v > 0 else P.LEADER_PATH

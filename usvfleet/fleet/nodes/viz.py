@@ -64,11 +64,11 @@ def main(argv: list[str] | None = None) -> int:
         n = fp.params.n
         done = False
         link_state: dict[str, str] | None = None
-        # the recording reaches the file at least this often; every flush is one message per entity
-        # to every sink of the file's stream, and a web viewer on a slow machine ingests a few messages
-        # per frame: when a live viewer shares that stream (viz.live_stream = "full"), flush no more
-        # often than the logger's live period (viz.live_flush_s). A decimated live stream keeps its own pace.
-        live = bool(getattr(viz.rec, "live", False))
+        # the recording reaches the file at least this often. Every flush is one chunk per entity, built
+        # in Python (most of this process's CPU): with a live viewer, whose stream costs its own share,
+        # the file is flushed no more often than the live period (viz.live_flush_s). When the viewer
+        # shares the file's stream (viz.live_stream = "full") this also spaces the messages it gets.
+        live = viz.live_log is not None or bool(getattr(viz.rec, "live", False))
         checkpoint = Periodic(max(float(defaults.get("fleet.checkpoint_s")), float(defaults.get("viz.live_flush_s")))
                               if live else None)
         while not done and not fp.stop.is_set():
@@ -116,6 +116,10 @@ def main(argv: list[str] | None = None) -> int:
         st = viz.log.stats
         print(f"viz: {st.states_in} truth frames in, {st.map_frames} map and {st.scalar_frames} scalar frames logged, "
               f"{st.triggers} triggers", flush=True)
+        if viz.live_log is not None:
+            lv = viz.live_log.stats
+            print(f"viz: live stream {lv.map_frames} map and {lv.scalar_frames} scalar frames, {lv.triggers} triggers, "
+                  f"{lv.chunks} chunks in {lv.flushes} flushes", flush=True)
         fp.publish_final({"name": "viz", "malformed": fp.counters.malformed,
                           "rrd": str(viz.rrd_path) if viz.rrd_path else None, "declared_keys": fp.declared_keys})
         return 0
