@@ -24,8 +24,10 @@ Usage::
     .venv/bin/python scripts/viewer_screenshots.py runs/paper/recording.rrd \\
         --out runs/shots --times 0,7,20 --themes dark,light --map
 
-``--map`` adds screenshots with the map maximised (a map-only blueprint is
-served next to the recording). ``--load-only`` measures the load time only.
+``--map`` adds screenshots with the map maximised: on the same page, after the
+full layout's, by the map view's maximise button (a map-only blueprint served
+next to the recording lost to the recording's own blueprint). ``--load-only``
+measures the load time only.
 Allow 1-2 minutes per page on a 2-core machine: software WebGL renders a frame in seconds.
 """
 
@@ -176,6 +178,8 @@ def _open(page, url: str, timeout_s: float) -> dict[str, float | None]:
 # time of the recording (measured by clicking it and reading the viewer's time field)
 TIME_BAR_X = (296.0, 1392.0)
 TIME_BAR_Y = 987.0
+# The map view's maximise button (top right of its title bar) in the default layout, for VIEWPORT
+MAP_MAXIMISE_XY = (940.0, 50.0)
 
 
 def _seek(page, t_s: float, t_range: tuple[float, float]) -> None:
@@ -220,25 +224,25 @@ def main(argv: list[str] | None = None) -> int:
                 name = rrd.parent.name if rrd.name == "recording.rrd" else rrd.stem
                 summary = read_recording(rrd)
                 t_range = (summary.sim_time_min_s or 0.0, summary.sim_time_max_s or 0.0)
-                layouts: list[tuple[str, list[Path]]] = [("full", [rrd])]
-                if args.map and not args.load_only:
-                    layouts.append(("map", [rrd, _map_blueprint(rrd, args.out / f"{name}-map.rbl")]))
-                for layout, files in layouts:
-                    server = WebViewer(files, args.out / f"{name}-{layout}-rerun.log")
-                    try:
-                        for theme in themes if not args.load_only else themes[:1]:
-                            ctx = browser.new_context(viewport=VIEWPORT, color_scheme=theme)
-                            page = ctx.new_page()
-                            # a software-rendered frame of the wasm viewer can take long on a loaded machine
-                            page.set_default_timeout(180_000)
-                            load = _open(page, server.page_url(), args.load_timeout)
-                            print(f"{name} {layout} {theme}: {load}", flush=True)
-                            if layout == "full" and theme == themes[0]:
-                                loads[name] = {**load, "bytes": rrd.stat().st_size}
-                                page.screenshot(path=str(args.out / f"{name}-loaded.png"))  # what "drawn" shows
-                            if args.load_only:
-                                ctx.close()
-                                continue
+                layouts = ["full"] + (["map"] if args.map and not args.load_only else [])
+                server = WebViewer([rrd], args.out / f"{name}-rerun.log")
+                try:
+                    for theme in themes if not args.load_only else themes[:1]:
+                        ctx = browser.new_context(viewport=VIEWPORT, color_scheme=theme)
+                        page = ctx.new_page()
+                        # a software-rendered frame of the wasm viewer can take long on a loaded machine
+                        page.set_default_timeout(180_000)
+                        load = _open(page, server.page_url(), args.load_timeout)
+                        print(f"{name} {theme}: {load}", flush=True)
+                        if theme == themes[0]:
+                            loads[name] = {**load, "bytes": rrd.stat().st_size}
+                            page.screenshot(path=str(args.out / f"{name}-loaded.png"))  # what "drawn" shows
+                        if args.load_only:
+                            ctx.close()
+                            continue
+                        for layout in layouts:
+                            if layout == "map":
+                                page.mouse.click(*MAP_MAXIMISE_XY)
                             for t in times:
                                 _seek(page, t, t_range)
                                 page.wait_for_timeout(1000 * args.settle)
@@ -247,9 +251,9 @@ def main(argv: list[str] | None = None) -> int:
                                 path = args.out / f"{name}-{layout}-{theme}-t{t:g}.png"
                                 page.screenshot(path=str(path))
                                 print(f"wrote {path}", flush=True)
-                            ctx.close()
-                    finally:
-                        server.stop()
+                        ctx.close()
+                finally:
+                    server.stop()
         finally:
             browser.close()
     (args.out / "load.json").write_text(json.dumps(loads, indent=2))
@@ -284,27 +288,6 @@ def _watch_live(args: argparse.Namespace, sync_playwright) -> int:
     finally:
         server.stop()
     return 0
-
-
-def _map_blueprint(rrd: Path, out: Path) -> Path:
-    """A blueprint with the map alone (same application id and map bounds as the recording)."""
-    import numpy as np
-    from rerun.chunk import RrdReader
-
-    from usvfleet.viz import entities as E
-    from usvfleet.viz.blueprint import map_only_blueprint
-
-    bounds = None
-    for chunk in RrdReader(rrd).stream():
-        if chunk.entity_path == f"/{E.GRID}" and chunk.is_static:
-            # the grid's lines span the map bounds exactly
-            batch = chunk.to_record_batch()
-            col = next(n for n in batch.schema.names if n.endswith("LineStrips2D:strips"))
-            pts = np.array([p for strips in batch.column(col).to_pylist() for s in strips for p in s], dtype=float)
-            bounds = (pts[:, 0].min(), pts[:, 0].max(), pts[:, 1].min(), pts[:, 1].max())
-    store = RrdReader(rrd).recordings()[0]
-    map_only_blueprint(bounds).save(str(store.application_id), str(out))
-    return out
 
 
 if __name__ == "__main__":

@@ -184,26 +184,3 @@ def live_blueprint(
         auto_views=False,
         auto_layout=False,
     )
-
-
-def map_only_blueprint(map_bounds: tuple[float, float, float, float] | None = None) -> rrb.Blueprint:
-    """A blueprint with the map maximised (used by ``scripts/viewer_screenshots.py``).
-
-    Parameters
-    ----------
-    map_bounds : tuple of float, optional
-        As for :func:`fleet_blueprint`; default: the view fits the content.
-
-    Returns
-    -------
-    rerun.blueprint.Blueprint
-        The map alone, time panel collapsed.
-    """
-    return rrb.Blueprint(
-        map_view(map_bounds),
-        rrb.TimePanel(timeline=E.SIM_TIME, state="collapsed"),
-        rrb.BlueprintPanel(state="collapsed"),
-        rrb.SelectionPanel(state="collapsed"),
-        auto_views=False,
-        auto_layout=False,
-    )

@@ -19,8 +19,8 @@ holds the caller for long and writes recordings that load fast:
 * styles (colours, radii, draw order, labels, series names) are logged once,
   statically.
 
-A live viewer gets its own, lighter stream (``detail=False, packed=True``,
-:data:`LIVE_ENTITIES`): the detail plots are left out, the map's line layers
+A live viewer gets its own, lighter stream (``detail=False, packed=True``;
+:class:`usvfleet.output.runviz.RunViz` sets it up): the detail plots are left out, the map's line layers
 and labels, the trigger rows and the network totals are packed into one entity
 each, and ``max_messages_per_s`` spaces the flushes so that a slow viewer
 receives a bounded number of chunks per second (each chunk is one message,
