@@ -390,10 +390,16 @@ def test_live_stream_is_packed_and_decimated(tmp_path: Path, run_rrd: tuple[Path
     assert live.trigger_events == full.trigger_events == run.triggers
     assert live.triggers_per_vessel == run.triggers_per_vessel
     live_entities, full_entities = _temporal_entities(out), _temporal_entities(full_path)
-    assert len(live_entities) <= 14 and len(full_entities) >= 3 * len(live_entities), (live_entities, full_entities)
+    assert len(live_entities) <= 11 and len(full_entities) >= 4 * len(live_entities), (live_entities, full_entities)
     for gone in ("/errors/log10", "/errors/body/surge", "/inter_event/1", "/indices/1", "/triggers/1",
-                 "/network/messages_per_s/sent", "/network/queue_max", "/map/earth/links", "/map/earth/slots"):
+                 "/network/messages_per_s/sent", "/network/queue_max", "/map/earth/links", "/map/earth/slots",
+                 "/errors/norm_bound", "/distances/desired"):
         assert gone not in live_entities
+    # the reference lines are the last series of their plot: 0.5 m after the 5 errors, 7.07 m after 4 distances
+    norms = _rows_of(out, "/errors/norm", "Scalars:scalars")
+    dists = _rows_of(out, "/distances/actual", "Scalars:scalars")
+    assert all(len(r) == 6 and r[5] == 0.5 for r in norms)
+    assert all(len(r) == 5 and r[4] == pytest.approx(math.sqrt(50)) for r in dists)
     assert run.stats.map_frames == int(DURATION / 0.5) + 1
     assert run.stats.scalar_frames == int(DURATION / 0.25) + 1
     # one packed map row holds every line layer: 5 slot rings, 4 links, 5 leader arcs and the diamond (2)

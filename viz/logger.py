@@ -217,8 +217,10 @@ class FleetLogger:
         Pack the map's line layers (:data:`viz.entities.MAP_LINES`), its labels
         (:data:`viz.entities.MAP_LABELS`), the triggers
         (:data:`viz.entities.TRIGGERS_ALL`) and the network totals
-        (:data:`viz.entities.NET_TOTAL_ALL`) into one entity each: fewer
-        chunks per flush, the same picture.
+        (:data:`viz.entities.NET_TOTAL_ALL`) into one entity each, and the
+        0.5 m bound and the desired distances into the last series of
+        ``errors/norm`` and ``distances/actual``: fewer chunks per flush, the
+        same picture.
     max_messages_per_s : float or None
         With ``flush_period_s``: wait longer between flushes when needed so that
         the sinks get at most this many chunks per second on average (None: no
@@ -595,6 +597,18 @@ class FleetLogger:
         rec.log(E.TRIGGERS_ALL, rr.SeriesPoints(colors=colors, names=[f"vessel {v}" for v in self._trigger_ids],
                                                 markers=["circle"] * len(colors), marker_sizes=[3.0] * len(colors)),
                 static=True)
+        # the reference lines ride along as the last series of their plot's entity
+        n = len(self._ids)
+        rec.log(E.ERROR_NORM, rr.SeriesLines(colors=[P.vessel_color(v) for v in self._ids] + [P.REFERENCE],
+                                             names=[f"vessel {v}" for v in self._ids] + [f"{ERROR_BOUND_M:g} m bound"],
+                                             widths=[1.0] * n + [1.5]), static=True)
+        if self._edges:
+            m = len(self._desired_unique)
+            rec.log(E.DISTANCE_ACTUAL,
+                    rr.SeriesLines(colors=[P.edge_color(k) for k in range(len(self._edges))] + [P.REFERENCE] * m,
+                                   names=[f"{a}-{b}" for a, b in self._edges]
+                                   + [f"desired {d:.2f} m" for d in self._desired_unique],
+                                   widths=[1.0] * len(self._edges) + [1.5] * m), static=True)
         rec.log(E.NET_TOTAL_ALL, rr.SeriesLines(names=["sent/s", "delivered/s", "dropped (cumulative)"],
                                                 colors=[P.TOTAL_SENT, P.TOTAL_DELIVERED, P.TOTAL_DROPPED],
                                                 widths=[2.0, 2.0, 2.0]), static=True)
@@ -912,11 +926,14 @@ class FleetLogger:
     def _log_scalars(self, t: float, pos: np.ndarray, errors_m: np.ndarray, body_errors_m: np.ndarray | None) -> None:
         err = np.asarray(errors_m, dtype=float).reshape(-1, 2)
         norm = np.hypot(err[:, 0], err[:, 1])
-        self._row(E.ERROR_NORM, "scalars", t, None, norm)
+        if self.packed:
+            self._row(E.ERROR_NORM, "scalars", t, None, np.append(norm, ERROR_BOUND_M))
+        else:
+            self._row(E.ERROR_NORM, "scalars", t, None, norm)
+            self._row(E.ERROR_REFERENCE, "scalars", t, None, [ERROR_BOUND_M])
         if self.detail:
             with np.errstate(divide="ignore"):
                 self._row(E.ERROR_LOG, "scalars", t, None, np.log10(np.maximum(norm, 1e-6)))
-        self._row(E.ERROR_REFERENCE, "scalars", t, None, [ERROR_BOUND_M])
         if body_errors_m is not None and self.detail:
             body = np.asarray(body_errors_m, dtype=float).reshape(-1, 2)
             self._row(E.ERROR_SURGE, "scalars", t, None, body[:, 0].copy())
@@ -930,8 +947,11 @@ class FleetLogger:
                 else:
                     d = pos[ia] - pos[ib]
                     dist[k] = math.hypot(d[0], d[1])
-            self._row(E.DISTANCE_ACTUAL, "scalars", t, None, dist)
-            self._row(E.DISTANCE_DESIRED, "scalars", t, None, self._desired_unique)
+            if self.packed:
+                self._row(E.DISTANCE_ACTUAL, "scalars", t, None, np.concatenate([dist, self._desired_unique]))
+            else:
+                self._row(E.DISTANCE_ACTUAL, "scalars", t, None, dist)
+                self._row(E.DISTANCE_DESIRED, "scalars", t, None, self._desired_unique)
 
     # ----------------------------------------------------------------- layers
 

@@ -156,14 +156,16 @@ DEFAULTS: dict[str, Any] = {
     "viz.live_stream": "decimated",
     "viz.live_map_period_s": 0.5,
     "viz.live_scalar_period_s": 0.25,
-    # a software-rendered web viewer takes in one or a few messages per frame (its frame takes ~1 s
-    # on a 2-core machine without a GPU)
-    "viz.live_max_messages_per_s": 3.0,
+    # a software-rendered web viewer takes in one or a few messages per frame (~4.5 messages/s measured
+    # on this 2-core machine at load 9): the live rate must stay well below, or a viewer that joins
+    # mid-run needs (backlog) / (its rate - this rate) to catch up
+    "viz.live_max_messages_per_s": 2.0,
     # the live plots show the last this many seconds of simulation time (a frame's cost stays bounded)
     "viz.live_window_s": 30.0,
     # the gRPC server keeps this much for viewers that join later (oldest temporal data dropped
-    # first, static data never) and sends a joining viewer the newest data first
-    "viz.live_server_memory": "256MiB",
+    # first, static data never; a paper run's live stream is ~15 kB/s, so about a minute) and sends
+    # a joining viewer the newest data first: the backlog a late viewer must take in stays bounded
+    "viz.live_server_memory": "1MiB",
     "viz.live_newest_first": True,
     # nice increment of the viz process: it yields the cores to the processes of the clock
     "viz.nice": 10,
