@@ -390,10 +390,10 @@ def test_live_stream_is_packed_and_decimated(tmp_path: Path, run_rrd: tuple[Path
     assert live.trigger_events == full.trigger_events == run.triggers
     assert live.triggers_per_vessel == run.triggers_per_vessel
     live_entities, full_entities = _temporal_entities(out), _temporal_entities(full_path)
-    assert len(live_entities) <= 11 and len(full_entities) >= 4 * len(live_entities), (live_entities, full_entities)
+    assert len(live_entities) <= 9 and len(full_entities) >= 5 * len(live_entities), (live_entities, full_entities)
     for gone in ("/errors/log10", "/errors/body/surge", "/inter_event/1", "/indices/1", "/triggers/1",
                  "/network/messages_per_s/sent", "/network/queue_max", "/map/earth/links", "/map/earth/slots",
-                 "/errors/norm_bound", "/distances/desired"):
+                 "/errors/norm_bound", "/distances/desired", "/map/earth/vessels", "/map/earth/vessel_outlines"):
         assert gone not in live_entities
     # the reference lines are the last series of their plot: 0.5 m after the 5 errors, 7.07 m after 4 distances
     norms = _rows_of(out, "/errors/norm", "Scalars:scalars")
@@ -409,9 +409,12 @@ def test_live_stream_is_packed_and_decimated(tmp_path: Path, run_rrd: tuple[Path
     assert len(strips) == run.stats.map_frames
     assert all(len(s_) >= 16 for s_ in strips)
     assert all(len(s_) == len(c_) == len(r_) for s_, c_, r_ in zip(strips, colors, radii))
-    labels = _rows_of(out, "/map/earth/labels", "Points2D:labels")
-    assert labels[-1][0] == "leader" and labels[-1][1:6] == ["1", "2", "3", "4", "5"]
-    assert labels[-1][6] == f"t = {run.last_t:.1f} s"
+    # one packed row of points: 5 outlines and 5 vessels (no label), then the leader, vessel and time labels
+    labels = _rows_of(out, "/map/earth/points", "Points2D:labels")
+    point_radii = _rows_of(out, "/map/earth/points", "Points2D:radii")
+    assert labels[-1][:10] == [""] * 10 and labels[-1][10] == "leader"
+    assert labels[-1][11:16] == ["1", "2", "3", "4", "5"] and labels[-1][16] == f"t = {run.last_t:.1f} s"
+    assert point_radii[-1][:10] == [-8.0] * 5 + [-6.0] * 5
     totals = _rows_of(out, "/network/total/all", "Scalars:scalars")
     assert totals and all(len(r) == 3 for r in totals)
     # the same picture: after the 5 slot rings and the 5 leader arcs (drawn first), the 4 links carry

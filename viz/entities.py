@@ -29,7 +29,8 @@ Layout
 ``map/earth/layers/<name>``          extra layers (:meth:`FleetLogger.log_layer`)
 ``map/earth/lines``                  live stream: slots, links, leader links, trigger
                                      rings, drop crosses and the leader in one entity
-``map/earth/labels``                 live stream: the leader, vessel and time labels
+``map/earth/points``                 live stream: vessel outlines, vessels, then the leader,
+                                     vessel and time labels
 ``errors/norm``                      ‖eta_i − eta_id − eta_0‖ per vessel
 ``errors/norm_bound``                the 0.5 m reference line
 ``errors/log10``                     log10 of the same (decades of the error)
@@ -81,8 +82,8 @@ LINKS = f"{EARTH}/links"
 TRAILS = f"{EARTH}/trails"
 MAP_LINES = f"{EARTH}/lines"
 """Live stream: the map's line layers packed in one entity (fewer chunks per flush)."""
-MAP_LABELS = f"{EARTH}/labels"
-"""Live stream: the map's labels packed in one entity."""
+MAP_POINTS = f"{EARTH}/points"
+"""Live stream: the vessel outlines, the vessels and the map's labels packed in one entity (in that order)."""
 TRAIL_PIECE_POINTS = 50
 """Points per trail piece; bounds the cost of re-logging a growing strip."""
 
@@ -103,7 +104,7 @@ DRAW_ORDER: dict[str, float] = {
     LEADER: 10.0,
     LEADER_LABEL: 10.0,
     VESSEL_LABELS: 10.5,
-    MAP_LABELS: 12.0,
+    MAP_POINTS: 12.0,
     LEGEND: 11.0,
     TIME_LABEL: 12.0,
 }

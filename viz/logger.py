@@ -95,7 +95,8 @@ _PACKED_LINE_RADII_UI: dict[str, float] = {
     E.SLOTS: 1.0, E.LEADER_LINKS: 1.0, E.LINKS: 1.5, E.DROPS: 2.0, E.PINGS: 1.5, E.LEADER: 1.5,
 }
 _PACKED_LINE_ORDER = sorted(_PACKED_LINE_RADII_UI, key=lambda path: E.DRAW_ORDER[path])
-_PACKED_LABEL_ORDER = (E.LEADER_LABEL, E.VESSEL_LABELS, E.TIME_LABEL)
+# points: later instances draw on top (checked in the web viewer), labels last; an empty label draws nothing
+_PACKED_POINT_ORDER = (E.VESSEL_OUTLINES, E.VESSELS, E.LEADER_LABEL, E.VESSEL_LABELS, E.TIME_LABEL)
 
 _CIRCLE = np.stack([np.cos(np.linspace(0, 2 * np.pi, 25)), np.sin(np.linspace(0, 2 * np.pi, 25))], axis=1)
 _DIAMOND = np.array([[1.0, 0.0], [0.0, 1.0], [-1.0, 0.0], [0.0, -1.0], [1.0, 0.0]])
@@ -215,7 +216,8 @@ class FleetLogger:
         ‖e‖, distances, triggers, network totals and events (a live stream).
     packed : bool
         Pack the map's line layers (:data:`viz.entities.MAP_LINES`), its labels
-        (:data:`viz.entities.MAP_LABELS`), the triggers
+        and points (:data:`viz.entities.MAP_POINTS`: vessels, their outlines and
+        the labels), the triggers
         (:data:`viz.entities.TRIGGERS_ALL`) and the network totals
         (:data:`viz.entities.NET_TOTAL_ALL`) into one entity each, and the
         0.5 m bound and the desired distances into the last series of
@@ -272,7 +274,7 @@ class FleetLogger:
         self.max_messages_per_s = max_messages_per_s
         self.plot_window_s = float(plot_window_s)
         self._frame_lines: dict[str, tuple[list[np.ndarray], list[Any], list[float]]] = {}
-        self._frame_labels: dict[str, tuple[np.ndarray, list[Any], list[str]]] = {}
+        self._frame_points: dict[str, tuple[np.ndarray, list[Any], list[float], list[str]]] = {}
         self._trigger_ids: list[int] = []
         self.rec = rec
         self.map_period_s = float(map_period_s)
@@ -589,7 +591,7 @@ class FleetLogger:
         """Static styles of the packed entities (their per-instance colours come with every row)."""
         rec = self.rec
         rec.log(E.MAP_LINES, rr.LineStrips2D.from_fields(draw_order=E.DRAW_ORDER[E.MAP_LINES]), static=True)
-        rec.log(E.MAP_LABELS, rr.Points2D.from_fields(show_labels=True, draw_order=E.DRAW_ORDER[E.MAP_LABELS]),
+        rec.log(E.MAP_POINTS, rr.Points2D.from_fields(show_labels=True, draw_order=E.DRAW_ORDER[E.MAP_POINTS]),
                 static=True)
         # the vessels only: a leader broadcast keeps its own entity (triggers/0), below the raster's range
         self._trigger_ids = [v for v in self._ids if v > 0]
@@ -631,19 +633,25 @@ class FleetLogger:
             radii = [-3.0, -1.5]  # a dark outline under the light fill: visible on both themes
         self._frame_lines[path] = (list(strips), list(colors), radii)
 
-    def _labels(self, path: str, t: float, positions: np.ndarray, labels: list[str] | None = None) -> None:
-        """One map frame's labels of a layer: its own entity, or its part of the packed one."""
+    def _points(self, path: str, t: float, positions: np.ndarray, labels: list[str] | None = None) -> None:
+        """One map frame's points of a layer (vessels, outlines, labels): its own entity, or its part of the packed one."""
         pos = np.asarray(positions, dtype=float).reshape(-1, 2)
         if not self.packed:
             self._row(path, "points", t, None, pos, labels)
             return
-        if path == E.VESSEL_LABELS:
+        n = len(pos)
+        radii = [-0.5] * n
+        if path == E.VESSELS:
+            colors, radii, labels = [_rgba(P.vessel_color(v)) for v in self._ids], [-VESSEL_POINT_UI] * n, [""] * n
+        elif path == E.VESSEL_OUTLINES:
+            colors, radii, labels = [_rgba((15, 15, 15))] * n, [-(VESSEL_POINT_UI + 2.0)] * n, [""] * n
+        elif path == E.VESSEL_LABELS:
             colors, labels = [_rgba(P.vessel_color(v)) for v in self._ids], [str(v) for v in self._ids]
         elif path == E.LEADER_LABEL:
             colors, labels = [_rgba(P.LEADER_PATH)], ["leader"]
         else:
-            colors = [_rgba(P.REFERENCE)] * len(pos)
-        self._frame_labels[path] = (pos, colors[: len(pos)], list(labels or [])[: len(pos)])
+            colors = [_rgba(P.REFERENCE)] * n
+        self._frame_points[path] = (pos, colors[:n], radii, list(labels or [])[:n])
 
     def _flush_packed_frame(self, t: float) -> None:
         strips: list[np.ndarray] = []
@@ -656,18 +664,18 @@ class FleetLogger:
                 colors += c_
                 radii += r_
         self._row(E.MAP_LINES, "strips", t, None, strips, Style(np.asarray(colors, np.uint8).reshape(-1, 4), radii))
-        pos, lcol, text = [], [], []
-        for path in _PACKED_LABEL_ORDER:
-            if path in self._frame_labels:
-                p_, c_, l_ = self._frame_labels[path]
+        pos, pcol, prad, text = [], [], [], []
+        for path in _PACKED_POINT_ORDER:
+            if path in self._frame_points:
+                p_, c_, r_, l_ = self._frame_points[path]
                 pos.append(p_)
-                lcol += c_
+                pcol += c_
+                prad += r_
                 text += l_
         pts = np.concatenate(pos) if pos else np.zeros((0, 2))
-        self._row(E.MAP_LABELS, "points", t, None, pts,
-                  Style(np.asarray(lcol, np.uint8).reshape(-1, 4), [-0.5] * len(pts), text))
+        self._row(E.MAP_POINTS, "points", t, None, pts, Style(np.asarray(pcol, np.uint8).reshape(-1, 4), prad, text))
         self._frame_lines.clear()
-        self._frame_labels.clear()
+        self._frame_points.clear()
 
     def _style_vessel(self, v: int) -> None:
         if (self.packed and v > 0) or v in self._styled:
@@ -821,9 +829,9 @@ class FleetLogger:
         n = len(pos)
         ok = np.isfinite(pos).all(axis=1)
         shown = np.where(ok[:, None], pos, np.nan)
-        self._row(E.VESSELS, "points", t, None, shown)
-        self._row(E.VESSEL_OUTLINES, "points", t, None, shown)
-        self._labels(E.VESSEL_LABELS, t, shown + self._label_offset)
+        self._points(E.VESSELS, t, shown)
+        self._points(E.VESSEL_OUTLINES, t, shown)
+        self._points(E.VESSEL_LABELS, t, shown + self._label_offset)
         if len(psi) == n:
             vec = HEADING_ARROW_M * np.stack([np.cos(psi), np.sin(psi)], axis=1)
             vec[~(ok & np.isfinite(psi))] = 0.0
@@ -832,7 +840,7 @@ class FleetLogger:
             self._lines(E.LEADER, t, [leader + (LEADER_DIAMOND_M + 0.15) * _DIAMOND,
                                       leader + LEADER_DIAMOND_M * _DIAMOND])
             # up and to the left: the vessel labels sit up and to the right (vessel 1 is on the leader)
-            self._labels(E.LEADER_LABEL, t, [leader + np.array([-2.5 * LEADER_DIAMOND_M, LEADER_DIAMOND_M + 1.4])])
+            self._points(E.LEADER_LABEL, t, [leader + np.array([-2.5 * LEADER_DIAMOND_M, LEADER_DIAMOND_M + 1.4])])
             if len(self._offsets) == n:
                 slots = leader[None, :] + self._offsets
                 self._lines(E.SLOTS, t, [s + SLOT_RING_M * _CIRCLE for s in slots])
@@ -840,7 +848,7 @@ class FleetLogger:
         self._log_marks(t, pos, leader)
         self._log_trails(t, pos, ok)
         x0, x1, y0, y1 = self._bounds if self._bounds is not None else (0.0, 1.0, 0.0, 1.0)
-        self._labels(E.TIME_LABEL, t, [[x0 + 0.5 * (x1 - x0), y1 - 0.03 * (y1 - y0)]], [f"t = {t:.1f} s"])
+        self._points(E.TIME_LABEL, t, [[x0 + 0.5 * (x1 - x0), y1 - 0.03 * (y1 - y0)]], [f"t = {t:.1f} s"])
         if self.packed:
             self._flush_packed_frame(t)
 
