@@ -481,10 +481,17 @@ _RAW = struct.Struct("<dd")
 
 @dataclass(frozen=True)
 class RawCodec(_Validating):
-    """Two little-endian float64 velocity components (128 bits): the naive baseline."""
+    """Two little-endian float64 velocity components (128 bits): the naive baseline.
+
+    A decoded component must be finite and at most ``max_abs_mps`` in size: a
+    bit error in the exponent turns a velocity into, say, 1e300 m/s, which no
+    receiver can apply (the sums of such values overflow) and no vessel sails;
+    such a payload is malformed, like any other the codec cannot read.
+    """
 
     info_bits: int = 128
     nbytes: int = 16
+    max_abs_mps: float = 1.0e3
 
     def info_bits_of(self, payload: bytes) -> int:
         """Information bits of ``payload``: always 128."""
@@ -499,5 +506,7 @@ class RawCodec(_Validating):
         vx, vy = _RAW.unpack(payload)
         if not (math.isfinite(vx) and math.isfinite(vy)):
             raise CodecError("raw payload is not finite")
+        if abs(vx) > self.max_abs_mps or abs(vy) > self.max_abs_mps:
+            raise CodecError(f"raw velocity ({vx:.3g}, {vy:.3g}) m/s beyond +-{self.max_abs_mps:g} m/s")
         return vx, vy
 

@@ -102,6 +102,9 @@ def test_raw_codec():
         r.decode(b"\x00" * 15)
     with pytest.raises(CodecError):
         r.decode(r.encode(math.nan, 0.0))
+    with pytest.raises(CodecError, match="beyond"):
+        r.decode(r.encode(1e300, 0.0))  # finite, but a flipped exponent bit, not a velocity
+    assert r.decode(r.encode(-1e3, 1e3)) == (-1e3, 1e3)
 
 
 @pytest.mark.parametrize("levels", [3, 5, 31, 33, 63])

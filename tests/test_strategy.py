@@ -269,3 +269,20 @@ def test_vessel_resynchronises_after_a_scripted_loss() -> None:
     # sends at 0, 0.4, ... 1.6 s; after the evidence of loss (0.81 s) all full pairs (the fallback)
     assert len(sent_bits) == 5 and sent_bits[0] == 10 and sent_bits[3:] == [10, 10]
     assert agent.bits_sent == sum(sent_bits)
+
+
+def test_periodic_raw_survives_bit_corruption() -> None:
+    # a flipped exponent bit makes a finite but huge float (seed 4 once crashed the receivers' sums
+    # with an OverflowError, seed 3 made the positions NaN): the receiver rejects it, so the link
+    # emulator reports it as corrupt-rejected
+    import numpy as np
+
+    from usvfleet.inproc import simulate
+
+    data = S.load("paper").model_dump(mode="python")
+    data.update(duration_s=10.0, seed=4)
+    data["communication"] = {"strategy": "periodic-raw"}
+    data["network"] = {"default": {"corrupt": 0.3, "bit_error_rate": 0.02}}
+    res = simulate(S.validate_data(data))
+    assert res.summary["network"]["total"]["dropped"]["corrupt-rejected"] > 0
+    assert np.isfinite(res.recorder.errors()).all()
