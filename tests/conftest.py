@@ -100,3 +100,40 @@ def kill_tree(proc: subprocess.Popen) -> None:
         os.killpg(proc.pid, signal.SIGKILL)
     except OSError:
         pass
+
+
+RUN_TIMEOUT_S = 240  # bound of one fleet run of a test (s)
+
+
+def start_run(out: Path, *extra: str, duration: float = 10.0, scenario: str = "paper") -> subprocess.Popen:
+    """``usvfleet run`` of ``scenario`` into ``out`` as its own process group (CI set: no telemetry)."""
+    argv = [sys.executable, "-m", "usvfleet.cli", "run", "--scenario", scenario, "--duration", str(duration),
+            "--out", str(out), "--no-figures", "--quiet", *extra]
+    return subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, start_new_session=True,
+                            env={**os.environ, "CI": "true"})
+
+
+def finish(proc: subprocess.Popen, timeout_s: float = RUN_TIMEOUT_S) -> tuple[int, str, str]:
+    """Wait for a run (killed and failed after ``timeout_s``); its exit code, stdout and stderr."""
+    try:
+        out, err = proc.communicate(timeout=timeout_s)
+    except subprocess.TimeoutExpired:
+        kill_tree(proc)
+        out, err = proc.communicate()
+        raise AssertionError(f"run did not finish in {timeout_s} s:\n{err.decode()[-3000:]}") from None
+    return proc.returncode, out.decode(), err.decode()
+
+
+def assert_no_leftovers(launcher_pid: int, timeout_s: float = 10.0) -> None:
+    """Fail (after ending them) if processes of the run started by ``launcher_pid`` are still there."""
+    deadline = time.monotonic() + timeout_s
+    while children_of(launcher_pid):
+        if time.monotonic() > deadline:
+            left = children_of(launcher_pid)
+            for pid in left:  # clean up what the test started, then fail
+                try:
+                    os.killpg(os.getpgid(pid), signal.SIGKILL)
+                except OSError:
+                    pass
+            raise AssertionError(f"processes left behind: {left}")
+        time.sleep(0.05)

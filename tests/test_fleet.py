@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import zenoh
-from conftest import children_of, kill_tree
+from conftest import assert_no_leftovers, children_of, finish, kill_tree, start_run
 
 from usvfleet.config import scenario as S
 from usvfleet.fleet.access import participant_credentials
@@ -29,40 +29,6 @@ from usvfleet.fleet.wire import CMD
 from usvfleet.inproc import simulate
 
 pytestmark = pytest.mark.fleet
-
-RUN_TIMEOUT_S = 240
-
-
-def start_run(out: Path, *extra: str, duration: float = 10.0) -> subprocess.Popen:
-    argv = [sys.executable, "-m", "usvfleet.cli", "run", "--scenario", "paper", "--duration", str(duration),
-            "--out", str(out), "--no-figures", "--quiet", *extra]
-    return subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, start_new_session=True,
-                            env={**os.environ, "CI": "true"})
-
-
-def finish(proc: subprocess.Popen, timeout_s: float = RUN_TIMEOUT_S) -> tuple[int, str, str]:
-    try:
-        out, err = proc.communicate(timeout=timeout_s)
-    except subprocess.TimeoutExpired:
-        kill_tree(proc)
-        out, err = proc.communicate()
-        raise AssertionError(f"run did not finish in {timeout_s} s:\n{err.decode()[-3000:]}") from None
-    return proc.returncode, out.decode(), err.decode()
-
-
-def assert_no_leftovers(launcher_pid: int, timeout_s: float = 10.0) -> None:
-    deadline = time.monotonic() + timeout_s
-    while children_of(launcher_pid):
-        if time.monotonic() > deadline:
-            left = children_of(launcher_pid)
-            for pid in left:  # clean up what the test started, then fail
-                try:
-                    os.killpg(os.getpgid(pid), signal.SIGKILL)
-                except OSError:
-                    pass
-            raise AssertionError(f"processes left behind: {left}")
-        time.sleep(0.05)
-
 
 def clock_started(out: Path) -> bool:
     log = out / "logs" / "plant.log"

@@ -8,22 +8,16 @@ bit: same positions, headings and on-board velocities, same trigger instants, sa
 from __future__ import annotations
 
 import json
-import os
-import subprocess
-import sys
-import time
-from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import children_of, kill_tree
+from conftest import assert_no_leftovers, finish, start_run
 
 from usvfleet.config import scenario as S
 from usvfleet.inproc import simulate
 
 pytestmark = pytest.mark.fleet
 
-RUN_TIMEOUT_S = 240
 DURATION_S = 3.0
 
 # cross current and wind with gusts: every part of the dynamic model's environment is exercised
@@ -43,21 +37,10 @@ def test_otter_fleet_equals_inprocess_bit_for_bit(tmp_path):
     ref = simulate(sc, tmp_path / "inproc")
 
     out = tmp_path / "fleet"
-    argv = [sys.executable, "-m", "usvfleet.cli", "run", "--scenario", str(scenario), "--duration", str(DURATION_S),
-            "--out", str(out), "--no-figures", "--quiet"]
-    proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, start_new_session=True,
-                            env={**os.environ, "CI": "true"})
-    try:
-        _, err = proc.communicate(timeout=RUN_TIMEOUT_S)
-    except subprocess.TimeoutExpired:
-        kill_tree(proc)
-        _, err = proc.communicate()
-        raise AssertionError(f"run did not finish in {RUN_TIMEOUT_S} s:\n{err.decode()[-3000:]}") from None
-    assert proc.returncode == 0, err.decode()[-3000:]
-    deadline = time.monotonic() + 10.0
-    while children_of(proc.pid):  # no process of the run is left
-        assert time.monotonic() < deadline, f"processes left behind: {children_of(proc.pid)}"
-        time.sleep(0.05)
+    proc = start_run(out, scenario=str(scenario), duration=DURATION_S)
+    code, _, err = finish(proc)
+    assert code == 0, err[-3000:]
+    assert_no_leftovers(proc.pid)  # no process of the run is left
 
     fleet = json.loads((out / "summary.json").read_text())
     assert fleet["runtime"] == "fleet" and fleet["status"] == "completed"
