@@ -334,7 +334,7 @@ class LossTolerantSelfTriggered(SelfTriggered):
                 # suspicion (rule 5) is no proof of loss -- it also follows a neighbour lengthening its
                 # interval on an ideal link -- so its own sample and rule 6's stay in the change code
                 self.full_requested = silent or agent.requested or since >= self.cap_s - DUE_EPS_S
-                due = self.full_requested or suspect or agent.requested
+                due = self.full_requested or suspect
                 blind = cfg.lt_blind_sample_s
                 if not due and blind > 0.0 and cfg.sees_leader and since + DUE_EPS_S >= blind:
                     due = t_s - agent.last_rx_s.get(0, 0.0) > self.leader_silence_s(cfg)  # rule 6
