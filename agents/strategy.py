@@ -37,6 +37,9 @@ class VesselAgent(Protocol):
     s_sampled: list[float]
     se: list[float]  # predicted sampled error s_i^e(t), earth frame (m)
     last_rx_s: dict[int, float]  # per sender: time of the last decoded message (s)
+    gap_limit_s: dict[int, float]  # per sender: its silence limit, cfg.sender_silence_s (s)
+    asks: bool  # sends and answers requests (self-triggered-lt rule 5)
+    requested: bool  # a neighbour asked this vessel for a sample
 
     def due(self, t: float) -> bool: ...
     def replace_held(self, sender: int, value: tuple[float, float] | None = None) -> None: ...
@@ -337,7 +340,7 @@ class LossTolerantSelfTriggered(SelfTriggered):
                 due = self.full_requested or suspect
                 blind = cfg.lt_blind_sample_s
                 if not due and blind > 0.0 and cfg.sees_leader and since + DUE_EPS_S >= blind:
-                    due = t_s - agent.last_rx_s.get(0, 0.0) > self.leader_silence_s(cfg)  # rule 6
+                    due = t_s - agent.last_rx_s.get(0, 0.0) > agent.gap_limit_s[0]  # rule 6
         self.loss_found = bool(self.silent)
         if not due:
             return False, None
@@ -361,11 +364,6 @@ class LossTolerantSelfTriggered(SelfTriggered):
                 self.cap_s = min(cfg.trigger.tau_max_s, self.cap_s * cfg.lt_cap_growth)
         return True, measurement
 
-    @staticmethod
-    def leader_silence_s(cfg) -> float:
-        """The leader's silence limit of this vessel (s); infinite if it does not see the leader."""
-        return dict(cfg.sender_silence_s).get(0, math.inf)
-
     def requests(self, agent, t_s):
         cfg = agent.cfg
         if not agent.asks:
@@ -374,7 +372,7 @@ class LossTolerantSelfTriggered(SelfTriggered):
             if j != 0 and j not in self.asking:  # the leader is not asked: it repeats (rule 1)
                 self.asking[j] = (t_s, t_s, cfg.lt_request_retry_s)
         out = []
-        limits = dict(cfg.sender_silence_s)
+        limits = agent.gap_limit_s  # per sender: its silence limit (s)
         for j, (asked_s, due_s, retry_s) in list(self.asking.items()):
             if agent.last_rx_s.get(j, -math.inf) > asked_s:  # j was heard since the last request
                 del self.asking[j]

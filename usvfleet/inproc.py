@@ -101,18 +101,14 @@ def simulate(sc: Scenario, out_dir: Path | None = None, *, on_step: StepHook | N
                 rec.trigger(i, t)
                 if on_trigger is not None:
                     on_trigger(k, t, i, res.index)
-            if res.payload is not None:
+            # the index first, then any requests (self-triggered-lt rule 5), as the fleet's vessel publishes them
+            outgoing = ([res.payload] if res.payload is not None else []) + list(res.requests)
+            for message in outgoing:
                 if positions is None:
                     positions = _positions_map(truth, lead_xy)
-                bits = a.codec.info_bits_of(res.payload)  # per message: 1, 3 or 10 under the change code
+                bits = a.codec.info_bits_of(message)  # per message: 1, 3 or 10 under the change code
                 for j in nbrs[i]:
-                    links.send(t, i, j, res.payload, bits, positions)
-            for request in res.requests:  # after the index, as the fleet's vessel publishes them
-                if positions is None:
-                    positions = _positions_map(truth, lead_xy)
-                bits = a.codec.info_bits_of(request)
-                for j in nbrs[i]:
-                    links.send(t, i, j, request, bits, positions)
+                    links.send(t, i, j, message, bits, positions)
         rec.record(k, t, truth, plant.psi, lead_xy, cmds)
         if on_step is not None:
             on_step(k, t, plant, links)

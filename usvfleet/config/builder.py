@@ -52,7 +52,10 @@ def vessel_config(sc: Scenario, fp: FleetParams, vid: int) -> AgentConfig:
 
 
 def sender_slack(sc: Scenario, fp: FleetParams, vid: int) -> tuple[tuple[int, float], ...]:
-    """Per sender of vessel ``vid``: the link's configured delay + jitter + one step (s)."""
+    """Per sender of vessel ``vid``: the link's configured delay + jitter (its known delay) + one step (s).
+
+    Messages arrive at step boundaries, hence the step.
+    """
     vp = fp.vessel(vid)
     senders = list(vp.neighbours) + ([0] if vp.sees_leader else [])
     out = []
@@ -68,21 +71,17 @@ def sender_silence(sc: Scenario, fp: FleetParams, vid: int) -> tuple[tuple[int, 
     A neighbour j transmits at least once per tau_max_j (once per ``period_s`` under a
     periodic strategy), the leader once per ``repeat_s`` (strategy ``self-triggered-lt``),
     per ``period_s`` (periodic strategies) or with no guarantee (inf: it sends on a change);
-    add the link's configured delay and jitter (its known delay) and one step, as messages
-    arrive at step boundaries.
+    add the link's known delay and a step (:func:`sender_slack`).
     """
-    vp = fp.vessel(vid)
-    out = []
-    senders = list(vp.neighbours) + ([0] if vp.sees_leader else [])
     strategy = make_strategy(sc.communication.strategy)
     leader_s = strategy.leader_guaranteed_s(sc.communication.period_s, sc.communication.repeat_s)
-    for j in senders:
-        link = sc.network.params_for(j, vid)
+    out = []
+    for j, slack in sender_slack(sc, fp, vid):
         if j == 0:
             interval = leader_s
         else:
             interval = sc.communication.period_s if strategy.periodic else fp.vessel(j).tau_max_s
-        out.append((j, interval + float(link["delay_s"]) + float(link["jitter_s"]) + sc.dt_s))
+        out.append((j, interval + slack))
     return tuple(out)
 
 
