@@ -123,9 +123,6 @@ DEFAULTS: dict[str, Any] = {
     "fleet.checkpoint_s": 0.5,
     # longest wait (s) for the kernel to reap SIGKILLed process groups (D-state processes)
     "fleet.kill_wait_s": 5.0,
-    # the plant's shortest wait (s) on its command queue in one go: a sub-millisecond timeout
-    # would spin (and once hung a run)
-    "fleet.min_queue_wait_s": 0.002,
     # a process's wait (s) after publishing its final statistics before its session closes: without it
     # they were lost under load (the link's network counters went missing from summary.json)
     "fleet.final_linger_s": 0.05,

@@ -104,7 +104,8 @@ class FleetProcess:
 
     def mark_clock(self, phase: str) -> None:
         """Note CPU time and deliveries at the ``"start"`` or ``"stop"`` of the clock phase (first call counts)."""
-        self._clock.setdefault(phase, (time.process_time(), self.deliveries()))
+        if phase not in self._clock:  # called every step: the CPU clock is a system call here (~20 us)
+            self._clock[phase] = (time.process_time(), self.deliveries())
 
     def clock_figures(self) -> dict[str, Any]:
         """CPU time (s) of the whole life and of the clock phase, deliveries of the clock phase."""

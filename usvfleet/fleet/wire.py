@@ -32,7 +32,7 @@ step/<i>, i >= 1   ``<Qd4dH`` + deliveries      k, t, u, v, r, psi of vessel i, 
 step/0             ``<Qd``                      k, t (the leader's clock)
 cmd/<i>, i >= 1    ``<QddI``                    k, u_r, r_r (otter model: tau_X N, tau_N N m), radio tx count
                                                 of vessel i at step k (at most N: the index and requests)
-cmd/0              ``<QddI``                    k, 0, 0, radio tx count of the leader at step k
+cmd/0              ``<QddI``                    k, 0, 0, radio tx count of the leader at step k (lockstep only)
 sense/<i>          reply f64 x 2 (n_i + l_i)    body-frame neighbour offsets then the leader's (m)
 radio/tx/<i>       codec bytes                  the index pair (2 bytes), or a change-code message
                                                 (1 or 2 bytes: 1, 3 or 10 information bits, an end
@@ -51,9 +51,11 @@ message of the run's codec never goes on the air (``transport.tx_unframed``).
 
 ``k = STOP_STEP`` on truth/tick and truth/frame (header only, with the last step's tx count) and on step/<i>
 tells every process that the run is over.
-In paced mode the same messages flow; the plant does not wait for commands
-(a missing one is late) and the link serves each tick as it comes with the
-transmissions that have arrived.
+In paced mode the same messages flow, except the leader's report ``cmd/0``
+(nobody waits for it): 2N + 2 deliveries per step plus the radio. The plant
+does not wait for commands (one missing at the step's wall-clock end is late)
+and takes them on Zenoh's network thread as they come; the link serves each
+tick as it comes with the transmissions that have arrived.
 """
 
 from __future__ import annotations

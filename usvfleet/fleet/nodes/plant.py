@@ -27,7 +27,6 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import queue
 import struct
 import threading
 import time
@@ -58,7 +57,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--start-timeout", type=float, default=D.get("fleet.start_timeout_s"))
     ap.add_argument("--also-wait", action="append", default=[], help="extra process to wait for before the clock (e.g. viz)")
     args = ap.parse_args(argv)
-    # one subscription (cmd/*): a FIFO channel, except in paced mode, whose timed waits need a queue
+    # one subscription (cmd/*): a FIFO channel in lockstep; in paced mode the plant takes commands on
+    # Zenoh's network thread itself (PlantProcess._on_paced_cmd) and its inbox stays empty
     fp = FleetProcess("plant", args, subscriptions=1, receive="direct" if args.clock == "paced" else None)
     try:
         return PlantProcess(fp, args.start_timeout, set(args.also_wait)).run()
@@ -104,7 +104,18 @@ class PlantProcess:
                 lambda q, i=i: self._serve_sense(q, i), indirect=False), complete=True)
             for i in range(1, self.n + 1)
         ]
-        fp.subscribe(keys.cmd_all, "cmd")  # the vessels' commands and the leader's report (cmd/0)
+        # the vessels' commands and the leader's report (cmd/0)
+        if fp.lockstep:
+            fp.subscribe(keys.cmd_all, "cmd")
+        else:
+            # paced: each command is applied where it arrives, on Zenoh's network thread, and the main
+            # thread sleeps until the step's deadline: no wake-up of the main thread per command (20
+            # vessels at dt 10 ms: 2000 fewer per second of wall time)
+            self.paced_cmds = np.zeros((self.n, 2))
+            self.wall0 = 0.0
+            fp._subs.append(fp.session.declare_subscriber(keys.cmd_all, zenoh.handlers.Callback(
+                self._on_paced_cmd, indirect=False)))
+            fp.declared_keys.append(keys.cmd_all)
 
     # ------------------------------------------------------------ sensing
     def _serve_sense(self, query: zenoh.Query, vid: int) -> None:
@@ -206,26 +217,18 @@ class PlantProcess:
             self._progress(k, t, wall0, last)
         return True
 
-    def _next_cmd(self, timeout_s: float | None) -> tuple[int, int, float, float, int] | None:
-        """The next command from the inbox: (k, sender, u_r, r_r, tx count), or None on timeout/noise.
+    def _next_cmd(self) -> tuple[int, int, float, float, int] | None:
+        """Lockstep: the next command from the inbox (k, sender, u_r, r_r, tx count), or None on noise.
 
-        ``timeout_s`` None waits until a sample or a signal arrives.
+        Waits until a sample or a signal arrives.
         """
-        try:
-            if timeout_s is None:
-                kind, key, payload, _ = self.fp.inbox.get()
-            elif timeout_s < D.get("fleet.min_queue_wait_s"):
-                # a blocking get with a sub-millisecond timeout once never returned here
-                # (main thread parked in an untimed futex wait): sleep, then poll
-                if timeout_s > 0:
-                    time.sleep(timeout_s)
-                kind, key, payload, _ = self.fp.inbox.get_nowait()
-            else:
-                kind, key, payload, _ = self.fp.inbox.get(timeout=timeout_s)
-        except queue.Empty:
-            return None
+        kind, key, payload, _ = self.fp.inbox.get()
         if kind != "cmd":
             return None
+        return self._parse_cmd(key, payload)
+
+    def _parse_cmd(self, key: str, payload: bytes) -> tuple[int, int, float, float, int] | None:
+        """(k, sender, u_r, r_r, tx count) of a command; None (counted as malformed) if it cannot be applied."""
         try:
             k, u, r, ntx = CMD.unpack(payload)
         except struct.error:
@@ -252,7 +255,7 @@ class PlantProcess:
         while not expected <= set(got):
             if self.fp.stop.is_set():
                 return False
-            c = self._next_cmd(None)
+            c = self._next_cmd()
             if c is None:
                 continue
             ks, vid, u, r, ntx = c
@@ -271,27 +274,39 @@ class PlantProcess:
             if self.faults.killed(vid, k):
                 cmds[vid - 1] = 0.0
 
+    def _on_paced_cmd(self, sample: zenoh.Sample) -> None:
+        """Paced mode, on Zenoh's network thread: keep a vessel's newest command and when it came."""
+        now = time.perf_counter()
+        with self.lock:
+            self.fp.other_deliveries += 1
+            c = self._parse_cmd(str(sample.key_expr), sample.payload.to_bytes())
+            if c is None or c[1] == 0:  # garbage, or the leader's report (the link counts its tx)
+                return
+            ks, vid, u, r, _ = c
+            # how long after its step started (wall) a command came: the paced deadline is dt / speed
+            self.cmd_delay_s.append(now - (self.wall0 + ks * self.dt / self.fp.speed))
+            if ks >= self.latest_step[vid - 1]:
+                self.latest_step[vid - 1] = ks
+                self.paced_cmds[vid - 1] = u, r
+
     def _collect_paced(self, k: int, cmds: np.ndarray, wall0: float) -> bool:
-        """Take commands until step ``k``'s wall-clock end; a vessel without one for ``k`` is late."""
+        """Wait until step ``k``'s wall-clock end, then take every vessel's newest command; one without a
+        command for ``k`` is late (it keeps its previous one)."""
+        self.wall0 = wall0
         tick_end = wall0 + (k + 1) * self.dt / self.fp.speed
-        while not self.fp.stop.is_set():
-            remaining = tick_end - time.perf_counter()
-            if remaining <= 0:
-                self._apply_losses(k, cmds)
-                late = sum(1 for i in range(self.n) if self.latest_step[i] != k and self.faults.acts(i + 1, k))
-                if late:
-                    self.late_steps += 1
-                    self.late_commands += late
-                return True
-            c = self._next_cmd(remaining)
-            if c is not None and c[1] > 0:
-                ks, vid, u, r, _ = c
-                # how long after its step started (wall) a command came: the paced deadline is dt / speed
-                self.cmd_delay_s.append(time.perf_counter() - (wall0 + ks * self.dt / self.fp.speed))
-                if ks >= self.latest_step[vid - 1]:
-                    self.latest_step[vid - 1] = ks
-                    cmds[vid - 1, 0], cmds[vid - 1, 1] = u, r
-        return False
+        remaining = tick_end - time.perf_counter()
+        if remaining > 0 and self.fp.stop.wait(remaining):
+            return False
+        if self.fp.stop.is_set():
+            return False
+        with self.lock:
+            cmds[:] = self.paced_cmds
+            late = sum(1 for i in range(self.n) if self.latest_step[i] != k and self.faults.acts(i + 1, k))
+        self._apply_losses(k, cmds)
+        if late:
+            self.late_steps += 1
+            self.late_commands += late
+        return True
 
     def _finish(self, wall_s: float) -> None:
         run_dir: Path = self.fp.run_dir

@@ -193,8 +193,10 @@ def run_leader(fp: FleetProcess) -> int:
         out = beacon.step(t, vx, vy)
         if out is not None:
             pub_tx.put(out, attachment=STEP.pack(k))
-        # the plant waits for this report in lockstep; it tells the link how many transmissions to expect
-        pub_report.put(CMD.pack(k, 0.0, 0.0, 0 if out is None else 1))
+        # the plant waits for this report in lockstep; it tells the link how many transmissions to expect.
+        # A paced plant and link wait for nobody: the report would be one delivery per step for nothing
+        if fp.lockstep:
+            pub_report.put(CMD.pack(k, 0.0, 0.0, 0 if out is None else 1))
     fp.mark_clock("stop")
     fp.publish_final({"name": "leader", "messages_sent": beacon.messages_sent, "bits_sent": beacon.bits_sent,
                       "declared_keys": fp.declared_keys})
