@@ -212,6 +212,25 @@ def test_run_with_nan_position_exits_2_before_any_process(tmp_path):
     assert not out.exists()
 
 
+@pytest.mark.parametrize("env, words", [
+    ('{"fleet.receive": "nope"}', ["fleet.receive", "'fifo', 'direct' or 'thread'", "nope"]),
+    ('{"fleet.recieve": "fifo"}', ["unknown default 'fleet.recieve'", "did you mean 'fleet.receive'"]),
+    ('{"communication.lt_request": 1}', ["communication.lt_request", "valid boolean"]),
+    ('{"trigger.tau_max_s": -3}', ["trigger.tau_max_s", "greater than or equal to 0"]),
+    ('{"fleet.lease_ms": "1000"}', ["fleet.lease_ms", "valid integer"]),
+    ("fleet.receive=fifo", ["USVFLEET_DEFAULTS", "not a JSON object"]),
+])
+def test_bad_defaults_override_exits_2_before_any_process(tmp_path, env, words):
+    out = tmp_path / "never"
+    proc = subprocess.run([sys.executable, "-m", "usvfleet.cli", "run", "--scenario", "paper", "--out", str(out)],
+                          capture_output=True, text=True, timeout=120, env={**os.environ, "USVFLEET_DEFAULTS": env})
+    assert proc.returncode == 2, proc.stderr
+    for word in words:
+        assert word in proc.stderr
+    assert "Traceback" not in proc.stderr and len(proc.stderr.strip().splitlines()) == 1
+    assert not out.exists()
+
+
 def test_binary_grid_file_is_refused_in_one_line(tmp_path):
     grid = tmp_path / "grid.toml"
     grid.write_bytes(b"\xff\xfe\x00\x00garbage")

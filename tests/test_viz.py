@@ -469,9 +469,9 @@ def test_run_viz_sends_a_live_viewer_its_own_stream(tmp_path: Path) -> None:
             assert viz.live_log is None and viz.rec.live and viz.log.flush_period_s is not None
         finally:
             viz.close()
-        D.set_defaults(viz__live_stream="half")
-        with pytest.raises(ValueError, match="viz.live_stream: must be one of decimated, full"):
-            RunViz(sc, ViewerOptions(rrd=tmp_path / "bad.rrd"), run_name="bad")
+        with pytest.raises(ValueError, match="viz.live_stream: Input should be 'decimated' or 'full'"):
+            D.set_defaults(viz__live_stream="half")
+        assert D.get("viz.live_stream") == "full"  # an invalid value changes nothing
     finally:
         D.reset_defaults()
 

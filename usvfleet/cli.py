@@ -10,9 +10,12 @@ import argparse
 import json
 import math
 import sys
+import warnings
 from pathlib import Path
 
-from usvfleet.config import defaults as D
+# an invalid USVFLEET_DEFAULTS is reported once, by main (exit code 2), not also as an import warning
+warnings.filterwarnings("ignore", message="^USVFLEET_DEFAULTS")
+from usvfleet.config import defaults as D  # noqa: E402
 from usvfleet.config import scenario as S
 from usvfleet.errors import EXIT_INTERRUPTED, EXIT_INVALID, InvalidInputError
 from usvfleet.output.console import default_out, print_summary
@@ -117,6 +120,11 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    try:
+        D.check_environment()  # a bad USVFLEET_DEFAULTS: exit 2 before anything starts
+    except InvalidInputError as err:
+        print(f"usvfleet: {err}", file=sys.stderr)
+        return EXIT_INVALID
     args = build_parser().parse_args(argv)
     try:
         check_number_args(args)

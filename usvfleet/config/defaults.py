@@ -11,6 +11,8 @@ import json
 import os
 from typing import Any
 
+from usvfleet.errors import InvalidInputError
+
 #: Environment variable with a JSON object of default overrides (``{"fleet.receive": "direct"}``): the
 #: launcher passes its own overrides to every process it starts this way.
 ENV_OVERRIDES = "USVFLEET_DEFAULTS"
@@ -189,6 +191,27 @@ DEFAULTS: dict[str, Any] = {
 }
 
 
+#: The values a string default may take (every other string is refused by :func:`set_defaults`).
+CHOICES: dict[str, tuple[str, ...]] = {
+    "communication.lt_stale": ("keep", "own", "track"),
+    "communication.change_unsynced": ("ignore", "apply"),
+    "fleet.receive": ("fifo", "direct", "thread"),
+    "fleet.spawn": ("fork", "exec"),
+    "viz.live_stream": ("decimated", "full"),
+}
+
+#: Integer defaults whose range is not ``>= 0``: (lowest, highest).
+INT_RANGES: dict[str, tuple[int, int]] = {"viz.nice": (-20, 19)}
+
+
+class InvalidDefaultError(InvalidInputError):
+    """A default override names no registered key, or a value its key cannot take (exit code 2)."""
+
+
+class DefaultsWarning(UserWarning):
+    """``USVFLEET_DEFAULTS`` was invalid and the registered defaults are used (library use; commands exit 2)."""
+
+
 def get(key: str) -> Any:
     """Return the default registered under ``key`` (KeyError if unknown)."""
     return DEFAULTS[key]
@@ -200,13 +223,69 @@ def reset_defaults() -> None:
     DEFAULTS.update(_REGISTERED)
 
 
+def _value_type(key: str) -> Any:
+    """The pydantic type of ``key``'s values, from its registered value (and :data:`CHOICES`, :data:`INT_RANGES`)."""
+    from typing import Annotated, Literal
+
+    from pydantic import Field, StrictBool, StrictInt, StrictStr
+
+    registered = _REGISTERED[key]
+    # strict: an integer is a number, a bool or a string is not
+    finite = Annotated[float, Field(strict=True, ge=0.0, allow_inf_nan=False)]
+    if isinstance(registered, bool):
+        return StrictBool
+    if isinstance(registered, int):
+        low, high = INT_RANGES.get(key, (0, None))
+        return Annotated[StrictInt, Field(ge=low, le=high)]
+    if isinstance(registered, float):
+        return finite
+    if isinstance(registered, str):
+        return Literal[CHOICES[key]] if key in CHOICES else Annotated[StrictStr, Field(min_length=1)]
+    if isinstance(registered, tuple):
+        return tuple[(finite,) * len(registered)]
+    raise TypeError(f"default {key!r} has no value type")  # a registry entry of a new kind: add it here
+
+
+def validate_default(key: str, value: Any) -> Any:
+    """Check one override of the registry; return the value to store.
+
+    Raises
+    ------
+    InvalidDefaultError
+        If ``key`` is not registered, or ``value`` is not of the registered
+        value's type (a bool for a bool, an integer for an integer, a finite
+        number >= 0 for a float, one of :data:`CHOICES` for an enumerated
+        string); the message names the key and the constraint.
+    """
+    if key not in _REGISTERED:
+        import difflib
+
+        close = difflib.get_close_matches(key, list(_REGISTERED), n=1)
+        hint = f" (did you mean {close[0]!r}?)" if close else ""
+        raise InvalidDefaultError(f"unknown default {key!r}{hint}")
+    from pydantic import TypeAdapter, ValidationError
+
+    if isinstance(value, list):  # JSON has no tuples
+        value = tuple(value)
+    try:
+        checked = TypeAdapter(_value_type(key)).validate_python(value)
+    except ValidationError as err:
+        why = "; ".join(e["msg"] for e in err.errors())
+        raise InvalidDefaultError(f"default {key}: {why} (got {value!r})") from None
+    return checked
+
+
 def set_defaults(**changes: Any) -> None:
-    """Change registered defaults for this process; keys use ``__`` for ``.`` (``fleet__lease_ms=500``)."""
+    """Change registered defaults for this process; keys use ``__`` for ``.`` (``fleet__lease_ms=500``).
+
+    Every value is checked first (:func:`validate_default`); on an invalid one
+    nothing is changed.
+    """
+    checked = {name.replace("__", "."): None for name in changes}
     for name, value in changes.items():
         key = name.replace("__", ".")
-        if key not in DEFAULTS:
-            raise KeyError(f"unknown default {key!r}")
-        DEFAULTS[key] = value
+        checked[key] = validate_default(key, value)
+    DEFAULTS.update(checked)
 
 
 def overrides() -> dict[str, Any]:
@@ -214,8 +293,37 @@ def overrides() -> dict[str, Any]:
     return {k: v for k, v in DEFAULTS.items() if _REGISTERED.get(k) != v}
 
 
-_REGISTERED: dict[str, Any] = dict(DEFAULTS)
+def check_environment() -> None:
+    """Raise :class:`InvalidDefaultError` if ``USVFLEET_DEFAULTS`` was not valid.
 
-if os.environ.get(ENV_OVERRIDES):
-    _env = json.loads(os.environ[ENV_OVERRIDES])
-    set_defaults(**{k.replace(".", "__"): v for k, v in _env.items()})
+    Every command and fleet process calls it first (exit code 2 before anything
+    starts); a library user gets a warning at import, and the registered values.
+    """
+    if _ENV_ERROR is not None:
+        raise _ENV_ERROR
+
+
+def _apply_environment() -> InvalidDefaultError | None:
+    """Apply ``USVFLEET_DEFAULTS``; the error it raised, if any (then nothing of it is applied)."""
+    raw = os.environ.get(ENV_OVERRIDES)
+    if not raw:
+        return None
+    try:
+        env = json.loads(raw)
+    except json.JSONDecodeError as err:
+        return InvalidDefaultError(f"{ENV_OVERRIDES}: not a JSON object ({err})")
+    if not isinstance(env, dict):
+        return InvalidDefaultError(f"{ENV_OVERRIDES}: must be a JSON object of default values, got {type(env).__name__}")
+    try:
+        set_defaults(**{str(k).replace(".", "__"): v for k, v in env.items()})
+    except InvalidDefaultError as err:
+        return InvalidDefaultError(f"{ENV_OVERRIDES}: {err}")
+    return None
+
+
+_REGISTERED: dict[str, Any] = dict(DEFAULTS)
+_ENV_ERROR = _apply_environment()
+if _ENV_ERROR is not None:
+    import warnings
+
+    warnings.warn(f"{_ENV_ERROR}; the registered defaults are used", DefaultsWarning, stacklevel=2)

@@ -28,6 +28,7 @@ import zenoh
 
 from usvfleet.config import defaults as D
 from usvfleet.config import scenario as S
+from usvfleet.errors import EXIT_INVALID, InvalidInputError
 from usvfleet.fleet.access import credentials_from_env
 from usvfleet.fleet.supervisor import watch_parent
 from usvfleet.fleet.transport import Inbox, Keys, client_config, publisher
@@ -159,9 +160,13 @@ def peak_rss_mb() -> float | None:
 
 
 def run_main(main, argv: list[str] | None = None) -> None:
-    """Run a process main; a crash prints its traceback and exits 1."""
+    """Run a process main; a crash prints its traceback and exits 1, invalid input exits 2."""
     try:
+        D.check_environment()
         code = main(argv)
+    except InvalidInputError as err:
+        print(f"{Path(sys.argv[0]).stem}: {err}", file=sys.stderr, flush=True)
+        code = EXIT_INVALID
     except KeyboardInterrupt:
         code = 130
     sys.exit(code)

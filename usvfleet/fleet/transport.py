@@ -876,7 +876,7 @@ class LivenessWatcher:
 #: What :meth:`Inbox.get` returns: (kind, key, payload, attachment).
 Item = tuple[str, str, bytes, "bytes | None"]
 
-RECEIVE_MODES = ("fifo", "direct", "thread")
+RECEIVE_MODES = D.CHOICES["fleet.receive"]
 
 
 class Inbox:

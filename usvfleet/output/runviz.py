@@ -26,7 +26,7 @@ from usvfleet.viz.recording import close_recording, open_recording, recording_id
 APP_ID = "usvfleet"
 CURRENT_LAYER = "current"
 """Map layer of the ocean current (``map/earth/layers/current``)."""
-LIVE_STREAMS = ("decimated", "full")
+LIVE_STREAMS = defaults.CHOICES["viz.live_stream"]
 """Values of ``viz.live_stream``: a live viewer's own lighter stream, or the recording file's stream."""
 
 
@@ -43,9 +43,7 @@ class RunViz:
                  map_period_s: float | None = None) -> None:
         self.fp = fp or resolve(sc)
         rid = recording_id_for(run_name)
-        mode = defaults.get("viz.live_stream")
-        if mode not in LIVE_STREAMS:
-            raise ValueError(f"viz.live_stream: must be one of {', '.join(LIVE_STREAMS)}, not {mode!r}")
+        mode = defaults.get("viz.live_stream")  # one of LIVE_STREAMS (checked when it was set)
         split = options.live and mode == "decimated"
         live_flush_s = float(defaults.get("viz.live_flush_s"))
         self.rec = open_recording(APP_ID, rid, options.file_part() if split else options)
