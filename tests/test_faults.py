@@ -240,3 +240,37 @@ def test_simulate_refuses_scheduled_faults(tmp_path):
     r = subprocess.run([sys.executable, "-m", "usvfleet.cli", "simulate", "--scenario", str(_faults_scenario(tmp_path)),
                         "--out", str(tmp_path / "x")], capture_output=True, text=True, timeout=60)
     assert r.returncode == 2 and "faults.events" in r.stderr and "Traceback" not in r.stderr
+
+
+def test_a_participant_that_never_comes_fails_the_start_by_name(tmp_path):
+    """The start-up watchdog: vessels that never join end the run after fleet.start_timeout_s, named."""
+    from conftest import assert_gone, assert_no_leftovers, finish
+
+    from usvfleet.fleet.router import wait_ready_file
+    from usvfleet.fleet.supervisor import ProcessGroup
+
+    access = tmp_path / "access"
+    subprocess.run([sys.executable, "-m", "usvfleet.cli", "access", "init", "--scenario", "paper", "--run-id", "wd",
+                    "--out", str(access)], check=True, capture_output=True, timeout=60)
+    out = tmp_path / "run"
+    with ProcessGroup(tmp_path / "router-logs", grace_s=2.0) as group:
+        ready = tmp_path / "router-ready.json"
+        group.spawn("router", [sys.executable, "-m", "usvfleet.fleet.router", "--listen", "tcp/127.0.0.1:0",
+                               "--access", str(access), "--ready-file", str(ready)])
+        endpoint = str(wait_ready_file(ready, timeout_s=15.0)["endpoint"])
+        # only the plant, the link and the leader: the vessels never join
+        proc = subprocess.Popen(
+            [sys.executable, "-m", "usvfleet.cli", "run", "--scenario", "paper", "--duration", "5", "--router", endpoint,
+             "--access", str(access), "--run-id", "wd", "--only", "plant,link,leader", "--out", str(out),
+             "--no-figures", "--quiet"],
+            stdout=subprocess.PIPE, stderr=subprocess.PIPE, start_new_session=True,
+            env={**os.environ, "CI": "true", "USVFLEET_DEFAULTS": json.dumps({"fleet.start_timeout_s": 3.0})})
+        code, _, err = finish(proc, timeout_s=120)
+        assert code == 1, err
+        missing = "['vessel-1', 'vessel-2', 'vessel-3', 'vessel-4', 'vessel-5']"
+        assert "participants not alive after 3 s" in err and missing in err
+        summary = json.loads((out / "summary.json").read_text())
+        assert summary["status"] == "failed" and missing in summary["error"]
+        assert json.loads((out / "plant.json").read_text())["status"] == "start-timeout"
+        assert_no_leftovers(proc.pid)
+    assert_gone(group.pids())
