@@ -18,7 +18,10 @@ Prints, measured in this one run on this machine:
    + in-process compute per step) (target <= 1.3) and the real-time factor
    with viz over without (target >= 0.9);
 5. with ``--paced``: late commands of 20 vessels at dt 10 ms, 50 vessels at
-   dt 20 ms and 50 vessels at dt 10 ms, paced at speed 1.
+   dt 20 ms and 50 vessels at dt 10 ms, paced at speed 1, and for each where a
+   step's time goes (``fleet.trace_steps``: the delay after the plant's tick
+   until the link has it, has sent every step message, the first and the last
+   vessel have theirs, the last command is sent and is at the plant).
 
 The machine is shared: quote ratios from one run, and the load average
 printed at the start.
@@ -38,9 +41,11 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from bench_transport import measure  # noqa: E402
 
+from usvfleet.config import defaults as D  # noqa: E402
 from usvfleet.config import scenario as S  # noqa: E402
 from usvfleet.config.formations import generate  # noqa: E402
 from usvfleet.fleet.launcher import launch  # noqa: E402
+from usvfleet.fleet.trace import STAGES, chain_latency  # noqa: E402
 from usvfleet.inproc import simulate  # noqa: E402
 
 
@@ -48,12 +53,19 @@ class NoViewer:
     no_rrd = True
 
 
-def fleet(sc: S.Scenario, viz: bool, clock: str = "lockstep", speed: float = 1.0) -> dict:
-    with tempfile.TemporaryDirectory() as d:
-        res = launch(sc, Path(d) / "run", clock=clock, speed=speed, viewer_args=None if viz else NoViewer())
-    s = res["summary"]
-    if res["code"] != 0 or s is None:
-        raise SystemExit(f"fleet run failed: {res['error'][-1500:]}")
+def fleet(sc: S.Scenario, viz: bool, clock: str = "lockstep", speed: float = 1.0, trace: bool = False) -> dict:
+    """Summary of one fleet run; with ``trace``, its ``chain`` (usvfleet.fleet.trace.chain_latency) too."""
+    D.set_defaults(fleet__trace_steps=trace)
+    try:
+        with tempfile.TemporaryDirectory() as d:
+            res = launch(sc, Path(d) / "run", clock=clock, speed=speed, viewer_args=None if viz else NoViewer())
+            s = res["summary"]
+            if res["code"] != 0 or s is None:
+                raise SystemExit(f"fleet run failed: {res['error'][-1500:]}")
+            if trace:
+                s["chain"] = chain_latency(Path(d) / "run", S.resolve(sc).n)
+    finally:
+        D.reset_defaults()
     return s
 
 
@@ -108,7 +120,7 @@ def main(argv: list[str] | None = None) -> int:
                   f"{100 * sleep_loop_late_fraction(dt, 20.0):.1f} % of the ticks late")
         for n, dt in ((5, 0.01), (20, 0.01), (20, 0.02), (50, 0.02), (50, 0.01)):
             sc = generate("line", n, duration_s=20.0, dt_s=dt)
-            s = fleet(sc, viz=False, clock="paced")
+            s = fleet(sc, viz=False, clock="paced", trace=True)
             f = s["processes"]["fleet"]
             print(f"  paced {n} vessels dt {dt * 1e3:.0f} ms: late steps {s['late_steps']}/{s['steps']} "
                   f"({100 * s['late_steps'] / max(s['steps'], 1):.1f} %), late commands "
@@ -116,6 +128,12 @@ def main(argv: list[str] | None = None) -> int:
                   f"{s['realtime_factor']:.2f}x, CPU/step {f['cpu_clock_per_step_ms']:.2f} ms "
                   f"({f['cpu_clock_per_step_ms'] / (2e3 * dt):.0%} of the 2 cores), command delay ms "
                   f"{s.get('command_delay_ms')}")
+            chain = s["chain"]
+            print(f"    where a step's time goes (ms after the plant's tick, p50 / p90 / p99, {chain['steps']['count']} steps):")
+            for label, *_ in STAGES:
+                if label in chain:
+                    c = chain[label]
+                    print(f"      {label:<34} {c['p50']:6.2f} / {c['p90']:6.2f} / {c['p99']:6.2f}")
     return 0
 
 

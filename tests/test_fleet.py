@@ -24,6 +24,7 @@ from usvfleet.config import scenario as S
 from usvfleet.fleet.access import participant_credentials
 from usvfleet.fleet.router import wait_ready_file
 from usvfleet.fleet.supervisor import ProcessGroup
+from usvfleet.fleet.trace import STAGES, chain_latency
 from usvfleet.fleet.transport import Keys, client_config
 from usvfleet.fleet.wire import CMD
 from usvfleet.inproc import simulate
@@ -226,8 +227,9 @@ def test_malformed_radio_payload_is_counted_and_dropped(tmp_path):
     assert summary["status"] == "completed"
 
 
-def test_paced_mode_reports_realtime_factor(tmp_path):
+def test_paced_mode_reports_realtime_factor(tmp_path, monkeypatch):
     out = tmp_path / "paced"
+    monkeypatch.setenv("USVFLEET_DEFAULTS", json.dumps({"fleet.trace_steps": True}))
     proc = start_run(out, "--clock", "paced", "--speed", "2", duration=4.0)
     code, _, err = finish(proc)
     assert code == 0, err[-2000:]
@@ -239,6 +241,13 @@ def test_paced_mode_reports_realtime_factor(tmp_path):
     assert summary["realtime_factor"] < 2.5
     assert summary["late_steps"] is not None and 0 <= summary["late_steps"] <= 400
     assert sum(summary[str(i)]["triggers"] for i in range(1, 6)) > 10
+    # fleet.trace_steps: each stage of the chain plant -> link -> vessels -> plant comes after the one before
+    chain = chain_latency(out, 5)
+    assert chain["steps"]["count"] > 200
+    p50 = {label: chain[label]["p50"] for label, *_ in STAGES}
+    assert 0 <= p50["link has the tick"] <= p50["link has sent every step message"]
+    assert p50["link has the tick"] <= p50["first vessel has its step"] <= p50["last vessel has its step"]
+    assert p50["last vessel has its step"] <= p50["last vessel has sent its command"] <= p50["plant has the last command"]
 
 
 def test_two_launchers_share_one_router_like_two_hosts(tmp_path):

@@ -146,6 +146,9 @@ DEFAULTS: dict[str, Any] = {
     "fleet.spawn": "fork",
     # capacity (samples) of a process's FIFO channel; a full channel makes Zenoh wait, never drop
     "fleet.fifo_capacity": 4096,
+    # every fleet process notes the wall time of its part of each step (tick, fan-out, step in, command out)
+    # into DIR/logs/trace-<name>.json: where a paced step's time goes (usvfleet/fleet/trace.py)
+    "fleet.trace_steps": False,
     # polling period (s) of a timed wait on a FIFO channel (zenoh-python has no timed recv)
     "fleet.fifo_poll_s": 0.0002,
     "fleet.zenoh_runtime": "(app: (worker_threads: 1), acc: (worker_threads: 1), tx: (worker_threads: 1), "

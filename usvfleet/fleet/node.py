@@ -31,6 +31,7 @@ from usvfleet.config import scenario as S
 from usvfleet.errors import EXIT_INVALID, InvalidInputError
 from usvfleet.fleet.access import credentials_from_env
 from usvfleet.fleet.supervisor import watch_parent
+from usvfleet.fleet.trace import StepTrace
 from usvfleet.fleet.transport import Inbox, Keys, client_config, publisher
 
 
@@ -82,6 +83,7 @@ class FleetProcess:
         # deliveries outside the inbox (query replies received, queries served)
         self.other_deliveries = 0
         self._clock: dict[str, tuple[float, int]] = {}
+        self.trace = StepTrace(name)  # fleet.trace_steps: wall time of this process's part of each step
         # credentials come from the file named in the environment, never from the command line
         self.session = zenoh.open(client_config(args.router, allow_remote=args.allow_remote,
                                                 credentials=credentials_from_env()))
@@ -135,6 +137,7 @@ class FleetProcess:
         time.sleep(D.get("fleet.final_linger_s"))
 
     def close(self) -> None:
+        self.trace.write(self.run_dir)
         for s in self._subs:
             try:
                 s.undeclare()

@@ -147,6 +147,7 @@ class LinkProcess:
                     pos[i + 1] = (float(tick.xy[i, 0]), float(tick.xy[i, 1]))
                 self.positions[tick.k] = pos
                 self.ticks[tick.k] = tick
+                fp.trace.mark("rx", tick.k)
             elif kind == "control":
                 self.controls.append(payload)
                 continue
@@ -247,6 +248,7 @@ class LinkProcess:
         for i in range(1, self.n + 1):
             u, v, r = tick.onboard[i - 1]
             self.pub_step[i].put(pack_step(k, t, float(u), float(v), float(r), float(tick.psi[i - 1]), inbox[i]))
+        self.fp.trace.mark("out", k)
         self.next_k = k + 1
         if self.checkpoint.due():
             self.fate_log.append(self.model.fate_rows())

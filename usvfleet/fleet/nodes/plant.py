@@ -131,6 +131,7 @@ class PlantProcess:
     def _publish_step(self, k: int, t: float, tx_prev: int) -> None:
         p = self.plant
         tick = pack_tick(k, t, tx_prev, p.leader_position(), p.x, p.y, p.psi, p.u, p.v, p.r)
+        self.fp.trace.mark("tick", k)
         self.pub_tick.put(tick)
         # same rule as the logger's own decimation (viz.logger.FleetLogger.state_due), so the
         # recording of a fleet run holds the frames an in-process run would log
@@ -259,6 +260,8 @@ class PlantProcess:
             if c is None:
                 continue
             ks, vid, u, r, ntx = c
+            if vid:
+                self.fp.trace.mark("cmd", ks)
             (got if ks == k else self.pending.setdefault(ks, {}))[vid] = (u, r, ntx)
         self.tx_prev = 0
         for vid, (u, r, ntx) in got.items():
@@ -283,6 +286,7 @@ class PlantProcess:
             if c is None or c[1] == 0:  # garbage, or the leader's report (the link counts its tx)
                 return
             ks, vid, u, r, _ = c
+            self.fp.trace.mark("cmd", ks)
             # how long after its step started (wall) a command came: the paced deadline is dt / speed
             self.cmd_delay_s.append(now - (self.wall0 + ks * self.dt / self.fp.speed))
             if ks >= self.latest_step[vid - 1]:

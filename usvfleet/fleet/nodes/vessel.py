@@ -125,6 +125,7 @@ def run_vessel(fp: FleetProcess, vid: int) -> int:
                     break
                 inbox = inbox + newer[6]
                 k, t, u, v, r, psi = newer[:6]
+        fp.trace.mark("rx", k)
         rx_received += len(inbox)
         if faults.killed(vid, k):  # a scheduled process death: no clean-up, no final statistics
             print(f"vessel-{vid}: scheduled kill at step {k} (t = {t:g} s)", flush=True)
@@ -154,6 +155,7 @@ def run_vessel(fp: FleetProcess, vid: int) -> int:
             pub_trig.put(TRIGGER.pack(k, t, ix, iy))
         cmd_a, cmd_b = res.plant_command  # (u_r, r_r), or the autopilot's (tau_X, tau_N) on the otter model
         pub_cmd.put(CMD.pack(k, cmd_a, cmd_b, ntx))
+        fp.trace.mark("cmd", k)
         last_t = t
     fp.mark_clock("stop")
     fp.publish_final({
