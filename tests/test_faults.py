@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import children_of, kill_tree
+from conftest import assert_no_leftovers, children_of, kill_tree
 
 from usvfleet.output.record import RunRecorder
 from usvfleet.output.rundir import RunDirError, prepare_run_dir
@@ -52,13 +52,13 @@ def _pid_of(launcher_pid: int, out: Path, name: str) -> int:
 
 
 def _kill_9_mid_run(out: Path, name: str, after_s: float, timeout_s: float, *extra: str,
-                    **start: float) -> tuple[subprocess.Popen, str]:
-    """Start a run, SIGKILL its child ``name`` ``after_s`` into the clock, wait for the launcher's end."""
+                    signum: int = signal.SIGKILL, **start: float) -> tuple[subprocess.Popen, str]:
+    """Start a run, SIGKILL (or ``signum``) its child ``name`` ``after_s`` into the clock, wait for the launcher's end."""
     proc = _start(out, *extra, **start)
     try:
         _wait_clock(proc, out)
         time.sleep(after_s)
-        os.kill(_pid_of(proc.pid, out, name), signal.SIGKILL)
+        os.kill(_pid_of(proc.pid, out, name), signum)
         _, err = proc.communicate(timeout=timeout_s)
     finally:
         if proc.poll() is None:
@@ -129,6 +129,18 @@ def test_kill_9_of_the_link_keeps_the_fate_log(tmp_path):
         rows = list(csv.DictReader(fh))
     assert len(rows) > 10 and {r["fate"] for r in rows} <= {"delivered", "dropped", "duplicate"}
     assert RunRecorder.load(out / "timeseries.npz").rows > 10
+
+
+def test_a_vessel_stopped_from_outside_fails_the_run_at_once_by_name(tmp_path):
+    """SIGTERM to a vessel: it ends cleanly (code 0), and the run fails naming it, without waiting for a lease."""
+    out = tmp_path / "vessel-stopped"
+    proc, err = _kill_9_mid_run(out, "vessel-4", 1.0, 120, "--no-rrd", signum=signal.SIGTERM, duration=60.0)
+    assert proc.returncode == 1, err[-2000:]
+    assert "process 'vessel-4' exited with code 0 before the end of the run" in err
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["status"] == "failed" and "vessel-4" in summary["error"]
+    assert 10 < RunRecorder.load(out / "timeseries.npz").rows < 6000  # what ran is kept; the run did not go on
+    assert_no_leftovers(proc.pid)
 
 
 def test_kill_9_of_the_viz_is_reported_and_the_run_goes_on(tmp_path):
@@ -244,7 +256,7 @@ def test_simulate_refuses_scheduled_faults(tmp_path):
 
 def test_a_participant_that_never_comes_fails_the_start_by_name(tmp_path):
     """The start-up watchdog: vessels that never join end the run after fleet.start_timeout_s, named."""
-    from conftest import assert_gone, assert_no_leftovers, finish
+    from conftest import assert_gone, finish
 
     from usvfleet.fleet.router import wait_ready_file
     from usvfleet.fleet.supervisor import ProcessGroup

@@ -531,17 +531,26 @@ def launch(sc: S.Scenario, out: Path, *, clock: str = "lockstep", speed: float =
                 # hangs before it can even say so (e.g. inside Zenoh's session set-up) is caught here
                 start_limit_s = 2 * D.get("fleet.start_timeout_s") + D.get("fleet.lost_grace_s")
                 never_started: list[str] = []
+                exited_at: dict[str, float] = {}  # participants that exited (code 0) while the clock ran
 
                 def lost() -> str | None:
                     # only while the plant runs: after its stop marker everyone leaves
-                    if group.returncodes().get("plant") is not None:
+                    codes = group.returncodes()
+                    if codes.get("plant") is not None:
                         return None
                     now = time.monotonic()
                     with collector.lock:
                         last = collector.progress_at
                         clock_started = "start" in collector.clock_marks
+                        clock_stopped = "stop" in collector.clock_marks
                     if last is not None and now - last > D.get("fleet.stall_s"):
                         return "plant"  # the clock stopped moving
+                    # a participant that ended cleanly (a SIGTERM from outside) while the clock still runs: the
+                    # run cannot go on. Its exit may be seen just before the plant's stop marker, hence 1 s
+                    for n in participants:
+                        if codes.get(n) is not None and not clock_stopped:
+                            if now - exited_at.setdefault(n, now) >= 1.0:
+                                return n
                     present = alive.alive()
                     if not clock_started and now - started_at > start_limit_s:
                         never_started[:] = sorted((participants | {"plant"}) - set(present))
@@ -554,6 +563,9 @@ def launch(sc: S.Scenario, out: Path, *, clock: str = "lockstep", speed: float =
                     return None
 
                 def describe_lost(name: str) -> str:
+                    if name in exited_at:
+                        return (f"process '{name}' exited with code {group.returncodes().get(name)} before the end of "
+                                f"the run (stopped from outside?); see {out / 'logs' / (name + '.log')}")
                     if name == "start-up":
                         return (f"the clock did not start within {start_limit_s:g} s; never alive: "
                                 f"{', '.join(never_started) or 'none (the plant did not start the clock)'} "
