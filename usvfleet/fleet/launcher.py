@@ -555,14 +555,23 @@ def launch(sc: S.Scenario, out: Path, *, clock: str = "lockstep", speed: float =
                     if not clock_started and now - started_at > start_limit_s:
                         never_started[:] = sorted((participants | {"plant"}) - set(present))
                         return "start-up"
-                    for n in set(alive.disappeared()) & participants:
+                    # the plant too: a frozen plant's token goes after the lease, long before fleet.stall_s
+                    for n in set(alive.disappeared()) & (participants | {"plant"}):
                         if n in present:
                             gone_since.pop(n, None)  # came back (a pause shorter than the grace)
                         elif now - gone_since.setdefault(n, now) >= D.get("fleet.lost_grace_s"):
+                            # every token gone at once: the launcher's own view through the router went
+                            # (a frozen router), not each participant
+                            if codes.get("router") is None and "router" in group.children and not present & participants:
+                                return "router"
                             return n
                     return None
 
                 def describe_lost(name: str) -> str:
+                    if name == "router":
+                        return ("the router is not passing messages: every participant's liveliness token went at "
+                                "once while the router process is still there (frozen?); see "
+                                f"{out / 'logs' / 'router.log'}")
                     if name in exited_at:
                         return (f"process '{name}' exited with code {group.returncodes().get(name)} before the end of "
                                 f"the run (stopped from outside?); see {out / 'logs' / (name + '.log')}")
@@ -573,9 +582,17 @@ def launch(sc: S.Scenario, out: Path, *, clock: str = "lockstep", speed: float =
                     return (f"process '{name}' lost: no liveliness token or no progress while its process is "
                             "still there (frozen, stalled, or cut off from the router)")
 
+                def explain(failure_text: str) -> str:
+                    # a participant that failed because the router froze (its session could not even close)
+                    # is not the cause: say so when this launcher's view through the router lost everyone
+                    if (group.returncodes().get("router") is None and "router" in group.children
+                            and not alive.alive() & (participants | {"plant"})):
+                        return f"{describe_lost('router')}; first failure: {failure_text}"
+                    return failure_text
+
                 status, error = _watch(group, lambda: group.returncodes().get("plant") == 0, bar.tick, lost,
                                        describe_lost=describe_lost, dropped=dropped,
-                                       optional=OPTIONAL_PROCESSES | expected_losses)
+                                       optional=OPTIONAL_PROCESSES | expected_losses, explain=explain)
             if status == "completed":
                 bar.final()
             if status != "completed":  # tell the viewer before everything stops
@@ -596,6 +613,13 @@ def launch(sc: S.Scenario, out: Path, *, clock: str = "lockstep", speed: float =
                 milestone("participants_exited")
                 group.shutdown()
                 failure = group.first_failure(ignore=dropped)
+                # a completed run stays completed when only an optional process (the viewer) had to be
+                # killed at shutdown: its data are in; it is reported and listed as lost
+                while failure is not None and failure.name in OPTIONAL_PROCESSES:
+                    dropped.append(failure.name)
+                    print(f"usvfleet: {failure.name} process did not stop cleanly ({failure.describe().splitlines()[0]}); "
+                          f"the run's results are complete", file=sys.stderr, flush=True)
+                    failure = group.first_failure(ignore=dropped)
                 if failure is not None:
                     status, error = "failed", failure.describe()
             collector.close()
@@ -728,12 +752,13 @@ def _start_viz(spawn, py: str, common: list[str], viewer_args, out: Path, sc: S.
 
 
 def _watch(group: ProcessGroup, finished, on_idle=None, lost=None, describe_lost=None, dropped: list[str] | None = None,
-           optional: frozenset[str] | set[str] = OPTIONAL_PROCESSES) -> tuple[str, str]:
+           optional: frozenset[str] | set[str] = OPTIONAL_PROCESSES, explain=None) -> tuple[str, str]:
     """Wait until ``finished()``; stop at the first crash, lost participant or signal. Returns (status, error).
 
     A process in ``optional`` (the viz process; vessels whose scheduled death the
     run survives) that fails is reported once on stderr and appended to
-    ``dropped``; the run goes on.
+    ``dropped``; the run goes on. ``explain`` may turn a failure's description
+    into one that names its cause.
     """
     dropped = [] if dropped is None else dropped
     while True:
@@ -747,7 +772,7 @@ def _watch(group: ProcessGroup, finished, on_idle=None, lost=None, describe_lost
                   f"without it (see {failure.log_path})", file=sys.stderr, flush=True)
             failure = group.first_failure(ignore=dropped)
         if failure is not None:
-            return "failed", failure.describe()
+            return "failed", explain(failure.describe()) if explain is not None else failure.describe()
         if finished():
             return "completed", ""
         gone = lost() if lost is not None else None

@@ -135,8 +135,11 @@ def run_vessel(fp: FleetProcess, vid: int) -> int:
         try:
             res = agent.step(t, u, v, r, psi, inbox, sense)
         except SenseError:
-            if fp.lockstep:
-                raise
+            if fp.lockstep:  # the plant is gone or frozen mid-step: this vessel cannot go on
+                print(f"vessel-{vid}: no sensing reply from the plant at t = {t:.3f} s (plant gone, frozen or cut "
+                      "off); stopping", flush=True)
+                fp.mark_clock("stop")
+                return 1
             # paced: a vessel behind the clock may still be in a step when the plant has stopped
             # (a lost plant is reported by the launcher); what it did so far is kept
             print(f"vessel-{vid}: no sensing reply at t = {t:.3f} s (plant stopped); stopping", flush=True)
