@@ -143,6 +143,22 @@ def test_a_vessel_stopped_from_outside_fails_the_run_at_once_by_name(tmp_path):
     assert_no_leftovers(proc.pid)
 
 
+@pytest.mark.parametrize("name, cause", [
+    ("plant", "process 'plant' lost"),
+    ("router", "the router is not passing messages"),
+])
+def test_a_frozen_plant_or_router_is_named_as_the_cause(tmp_path, monkeypatch, name, cause):
+    """SIGSTOP (a hung process): the run fails after the liveliness grace naming the frozen one, not a bystander."""
+    monkeypatch.setenv("USVFLEET_DEFAULTS", json.dumps({"fleet.lost_grace_s": 2.0}))
+    out = tmp_path / f"{name}-frozen"
+    proc, err = _kill_9_mid_run(out, name, 1.0, 120, "--no-rrd", signum=signal.SIGSTOP, duration=60.0)
+    assert proc.returncode == 1, err[-2000:]
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["status"] == "failed" and cause in summary["error"], summary["error"]
+    assert RunRecorder.load(out / "timeseries.npz").rows > 10
+    assert_no_leftovers(proc.pid)
+
+
 def test_kill_9_of_the_viz_is_reported_and_the_run_goes_on(tmp_path):
     from usvfleet.viz.reader import verify_recording
 
