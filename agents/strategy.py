@@ -282,6 +282,7 @@ class LossTolerantSelfTriggered(SelfTriggered):
         self.rx_seen: dict[int, float] = {}  # per neighbour: its latest reception seen by rule 5 (s)
         self.rx_gap: dict[int, float] = {}  # per neighbour: interval between its latest two receptions (s)
         self.suspect_mark: dict[int, float] = {}  # per neighbour: when it was last suspected (s)
+        self.unsynced: list[int] = []  # neighbours found unsynchronised since the last requests (change code)
 
     def _silent_sender(self, agent, t_s: float) -> bool:
         cfg = agent.cfg
@@ -327,17 +328,20 @@ class LossTolerantSelfTriggered(SelfTriggered):
         self.suspected.clear()
         suspect = agent.asks and self._suspect_sender(agent, t_s)
         self.full_requested = False
+        by_request = agent.asks and cfg.lt_change_full == "request"
         last = agent.last_trigger_s
         if not due and last is not None:
             since = t_s - last
             if since + DUE_EPS_S >= cfg.trigger.tau_min_s:
                 silent = self._silent_sender(agent, t_s)
+                capped = since >= self.cap_s - DUE_EPS_S
+                due = silent or agent.requested or capped or suspect
                 # change code: a sample made early by silence or by the cap resynchronises (a full
                 # pair), and so does the answer to a request (the asker may have lost a change). A
                 # suspicion (rule 5) is no proof of loss -- it also follows a neighbour lengthening its
-                # interval on an ideal link -- so its own sample and rule 6's stay in the change code
-                self.full_requested = silent or agent.requested or since >= self.cap_s - DUE_EPS_S
-                due = self.full_requested or suspect
+                # interval on an ideal link -- so its own sample and rule 6's stay in the change code.
+                # lt_change_full = "request": only the answer; the receiver that lost a message asks for it
+                self.full_requested = agent.requested or (not by_request and (silent or capped))
                 blind = cfg.lt_blind_sample_s
                 if not due and blind > 0.0 and cfg.sees_leader and since + DUE_EPS_S >= blind:
                     due = t_s - agent.last_rx_s.get(0, 0.0) > agent.gap_limit_s[0]  # rule 6
@@ -355,26 +359,37 @@ class LossTolerantSelfTriggered(SelfTriggered):
                     agent.replace_held(j, value)
         agent.record_fixes(t_s, measurement, psi_rad)
         if last is not None:
-            ex, ey = agent.error_from(measurement, psi_rad)
-            innovation = max(abs(ex - agent.se[0]), abs(ey - agent.se[1]))
-            if innovation > cfg.lt_innovation_gain * cfg.trigger.band(t_s):
+            innovation = self._innovation(agent, measurement, psi_rad)
+            band = cfg.trigger.band(t_s)
+            if innovation > cfg.lt_innovation_gain * band:
                 self.cap_s = max(cfg.lt_tau_floor_s, 0.5 * min(self.cap_s, t_s - last))
-                self.full_requested = True
+                self.full_requested = self.full_requested or not by_request
             else:
                 self.cap_s = min(cfg.trigger.tau_max_s, self.cap_s * cfg.lt_cap_growth)
+            if cfg.lt_drift_cap and innovation > 0.0:  # the time the prediction error takes to reach the band
+                self.cap_s = min(self.cap_s, max(cfg.lt_tau_floor_s, band * (t_s - last) / innovation))
         return True, measurement
+
+    @staticmethod
+    def _innovation(agent, measurement: RelativeMeasurement, psi_rad: float) -> float:
+        """Measured minus predicted sampled error, the larger axis (m): how wrong the prediction is."""
+        ex, ey = agent.error_from(measurement, psi_rad)
+        return max(abs(ex - agent.se[0]), abs(ey - agent.se[1]))
 
     def requests(self, agent, t_s):
         cfg = agent.cfg
         if not agent.asks:
             return []
-        for j in self.silent + self.suspected:
+        by_request = cfg.lt_change_full == "request" and bool(agent.decoders)
+        for j in self.silent + self.suspected + self.unsynced:
             if j != 0 and j not in self.asking:  # the leader is not asked: it repeats (rule 1)
                 self.asking[j] = (t_s, t_s, cfg.lt_request_retry_s)
+        self.unsynced.clear()
         out = []
         limits = agent.gap_limit_s  # per sender: its silence limit (s)
         for j, (asked_s, due_s, retry_s) in list(self.asking.items()):
-            if agent.last_rx_s.get(j, -math.inf) > asked_s:  # j was heard since the last request
+            # j was heard since the last request (and, when resynchronising by request, in sync again)
+            if agent.last_rx_s.get(j, -math.inf) > asked_s and not (by_request and not agent.decoders[j].synced):
                 del self.asking[j]
             elif t_s + DUE_EPS_S >= due_s:
                 out.append(j)
@@ -384,6 +399,8 @@ class LossTolerantSelfTriggered(SelfTriggered):
     def on_unsynced(self, agent, sender):
         if agent.cfg.lt_stale == "own" and sender != 0:  # rule 4 while the change code is unsynchronised
             agent.replace_held(sender)
+        if agent.asks and agent.cfg.lt_change_full == "request":  # ask the sender for the full pair
+            self.unsynced.append(sender)
 
     def leader_interval_s(self, period_s, repeat_s):
         return repeat_s

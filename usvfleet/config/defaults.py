@@ -84,6 +84,25 @@ DEFAULTS: dict[str, Any] = {
     # rule 6: while the leader is silent beyond its limit, a vessel that sees it samples at least this
     # often (s; 0 turns the rule off)
     "communication.lt_blind_sample_s": 0.5,
+    # rule 3: a sample's innovation divided by the interval since the previous sample is the rate at which the
+    # vessel's prediction drifted from the truth; the next interval is capped at band / that rate (at least
+    # lt_tau_floor_s), the time the prediction error would take to reach the band again
+    "communication.lt_drift_cap": True,
+    # change code: which samples of self-triggered-lt carry the full pair. "evidence": every sample made on loss
+    # evidence (a silence, the cap, a large innovation, the answer to a request), and a silence starts the
+    # fallback (communication.change_fallback_s). "request": only the answer to a request; a receiver that finds
+    # a sender unsynchronised (parity, range, gap) or silent asks it for the full pair, and the request received
+    # starts the asked vessel's fallback (lt_request_fallback_s; lt_request must be on)
+    "communication.lt_change_full": "request",
+    # ... and under "request", how long (s) a vessel asked for a sample sends only full pairs: a request says
+    # that a receiver of its messages lost one, so the others may have too (one full-pair interval,
+    # change_full_s)
+    "communication.lt_request_fallback_s": 3.0,
+    # ... and under "request", rule 5's suspicion factor (replaces lt_suspect_factor): the parity bit and the
+    # requests on a desynchronisation already catch the losses of a neighbour that keeps sending, so a
+    # suspicion needs a longer silence; 10 is above the largest lengthening of consecutive intervals of
+    # self-triggered-lt on the ideal paper fleet (4.3x), where no suspicion then fires (README, "Message coding")
+    "communication.lt_request_suspect_factor": 10.0,
     # change code ([communication] coding = "change", usvfleet/agents/quantizer.py): every sender sends
     # the full index pair at least this often (s), so that a receiver that lost a change resynchronises
     "communication.change_full_s": 3.0,
