@@ -199,8 +199,9 @@ def test_a_suspected_neighbour_is_asked_again_at_doubling_intervals_until_heard(
 def test_requests_hold_the_formation_through_bursts_where_silence_alone_does_not() -> None:
     from usvfleet.config import defaults as D
 
-    try:
-        D.set_defaults(communication__lt_request=False, communication__lt_blind_sample_s=0.0)
+    try:  # rules 1-4 as they were before rules 5-6 (without the drift cap of rule 3, which holds seed 1 alone)
+        D.set_defaults(communication__lt_request=False, communication__lt_blind_sample_s=0.0,
+                       communication__lt_drift_cap=False)
         without = _paper("self-triggered-lt", duration_s=40.0, loss=0.4, model="gilbert", seed=1)
     finally:
         D.reset_defaults()
@@ -208,6 +209,42 @@ def test_requests_hold_the_formation_through_bursts_where_silence_alone_does_not
     assert _late_max_error(with_requests, 20.0) < 0.5 < _late_max_error(without, 20.0)
     assert sum(with_requests.summary[str(i)]["requests_sent"] for i in range(1, 6)) > 0
     assert sum(without.summary[str(i)]["requests_sent"] for i in range(1, 6)) == 0
+def _max_error_second_half(res) -> float:
+    return _late_max_error(res, res.recorder.t[res.recorder.rows - 1] / 2)
+
+
+@pytest.mark.parametrize(("model", "seed"), [("bernoulli", 14), ("gilbert", 29)])
+def test_the_drift_cap_holds_former_misses_within_half_a_metre(model: str, seed: int) -> None:
+    """Bernoulli seed 14: vessel 2 held a neighbour's index 9 levels off its velocity for 0.44 s after a burst
+    (measured 0.52 m); GE seed 29: vessel 4 drifted for seconds on quantization alone (0.54 m). The drift cap
+    samples again after band x interval / innovation and holds both."""
+    from usvfleet.config import defaults as D
+
+    try:
+        D.set_defaults(communication__lt_drift_cap=False)
+        before = _paper("self-triggered-lt", duration_s=40.0, loss=0.4, model=model, seed=seed)
+    finally:
+        D.reset_defaults()
+    after = _paper("self-triggered-lt", duration_s=40.0, loss=0.4, model=model, seed=seed)
+    assert _max_error_second_half(after) <= 0.5 < _max_error_second_half(before)
+
+
+def test_the_next_interval_is_capped_at_the_time_the_measured_drift_takes_to_reach_the_band() -> None:
+    from usvfleet.plant.sensors import RelativeMeasurement
+
+    a = _lt_agent()  # vessel 1, standing still: its prediction never moves
+    assert _still(a, 0.0).triggered
+    t, shift_m = 1.0, 0.1
+    # neighbour 2 measured 0.1 m further along x than at the last sample: the prediction was 0.1 m off after 1 s
+    m = RelativeMeasurement(neighbours=((-5.0 + shift_m, 5.0), (-5.0, 5.0)), leader=(0.0, 0.0))
+    res = a.step(t, 0.0, 0.0, 0.0, 0.0, [(2, a.codec.encode_request(1))], lambda: m)  # asked: samples now
+    assert res.triggered
+    band = a.cfg.trigger.band(t)
+    assert shift_m < a.cfg.lt_innovation_gain * band  # not a large innovation: the halving does not fire
+    assert a.strategy.cap_s == pytest.approx(band * t / shift_m)  # ... but the drift does, below tau_max
+    assert a.strategy.cap_s < a.cfg.trigger.tau_max_s
+
+
 # ---------------------------------------------------------------- message coding
 def _coded(strategy: str, coding: str, **comm):
     base = S.load("paper")
@@ -286,3 +323,38 @@ def test_periodic_raw_survives_bit_corruption() -> None:
     res = simulate(S.validate_data(data))
     assert res.summary["network"]["total"]["dropped"]["corrupt-rejected"] > 0
     assert np.isfinite(res.recorder.errors()).all()
+
+
+def test_change_code_resynchronises_by_request() -> None:
+    """self-triggered-lt, change code: a receiver that finds a sender unsynchronised asks it; the asked vessel
+    answers with a full pair and keeps sending full pairs for lt_request_fallback_s."""
+    from usvfleet.agents.quantizer import ChangeCodec, ChangeEncoder
+    from usvfleet.config.builder import build_agent
+    from usvfleet.plant.sensors import RelativeMeasurement
+
+    sc = _coded("self-triggered-lt", "change")
+    asker, asked = build_agent(sc, 1), build_agent(sc, 2)
+    assert asker.cfg.lt_change_full == "request" and asker.cfg.lt_suspect_factor == 10.0
+    still = lambda a: RelativeMeasurement(tuple((-5.0, 5.0) for _ in a.cfg.neighbours), (0.0, 0.0))  # noqa: E731
+    enc = ChangeEncoder(ChangeCodec(31), float("inf"))
+    full = enc.encode((4, 1), 0.0, full=True)
+    enc.encode((5, 1), 0.1)  # a change of one level, lost on the way to the asker
+    same = enc.encode((5, 1), 0.2)  # its parity no longer matches the held (4, 1)
+    assert asker.step(0.0, 0.0, 0.0, 0.0, 0.0, [(2, full)], lambda: still(asker)).requests == ()
+    res = asker.step(0.2, 0.0, 0.0, 0.0, 0.0, [(2, same)], lambda: still(asker))
+    assert [asker.codec.decode_request(r) for r in res.requests] == [2]
+    assert not asker.decoders[2].synced
+
+    bits = []
+    heard = asked.codec.encode_full(0, 0)  # its neighbours and the leader, every 0.5 s: nobody is silent
+    for k in range(0, 200):  # the asked vessel, 2 s; asked at 1 s
+        t = round(k * 0.01, 2)
+        inbox = [(j, heard) for j in (*asked.cfg.neighbours, 0)] if k % 50 == 0 else []
+        if k == 100:
+            inbox.append((1, asker.codec.encode_request(2)))
+        res = asked.step(t, 0.0, 0.0, 0.0, 0.0, inbox, lambda: still(asked))
+        if res.payload is not None:
+            bits.append((t, asked.codec.info_bits_of(res.payload)))
+    assert asked.cfg.change_fallback_s == 3.0  # communication.lt_request_fallback_s
+    assert asked.loss_seen_s == 1.0  # the request started the fallback (nothing else did: nobody was silent)
+    assert bits[:2] == [(0.0, 10), (1.0, 10)]  # the first message; the answer to the request, a full pair
