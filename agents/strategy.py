@@ -40,6 +40,7 @@ class VesselAgent(Protocol):
     gap_limit_s: dict[int, float]  # per sender: its silence limit, cfg.sender_silence_s (s)
     asks: bool  # sends and answers requests (self-triggered-lt rule 5)
     requested: bool  # a neighbour asked this vessel for a sample
+    decoders: dict[int, Any]  # change code: per sender its ChangeDecoder (empty under the index code)
 
     def due(self, t: float) -> bool: ...
     def replace_held(self, sender: int, value: tuple[float, float] | None = None) -> None: ...
@@ -218,7 +219,18 @@ class LossTolerantSelfTriggered(SelfTriggered):
        sample with a smaller innovation lets the cap grow by ``cap_growth``
        back towards ``tau_max``. On an ideal link innovations come only from
        quantization and stay mostly small, so the scheme sends about what the
-       original does.
+       original does. **The drift cap** (``communication.lt_drift_cap``): the
+       innovation divided by the interval since the previous sample is the
+       rate at which the prediction drifted from the truth, so the next
+       interval is also capped at ``band x interval / innovation`` (at least
+       ``tau_floor_s``), the time the prediction error takes to reach the band
+       again at that rate. The halving alone misses both failures seen at the
+       edge of 0.5 m: a neighbour's index held 9 levels off its velocity after
+       a burst (an innovation of 0.19 m within 0.07 s, under 2 x the band, then
+       0.44 s without a sample: 0.52 m), and a vessel with tau_max = 5 s
+       drifting 0.1-0.2 m/s on quantization alone for 4-5 s (0.53 m). The
+       Step 1 crossing bounds the *predicted* error by the band; this bounds
+       the prediction's error by it, as far as the last drift tells.
     4. **A silent neighbour's held index** is replaced (``communication.lt_stale``):
        by the vessel's own last broadcast index (``"own"``, the default: in a
        settled formation every vessel moves with the leader, so the own velocity
@@ -256,14 +268,29 @@ class LossTolerantSelfTriggered(SelfTriggered):
        raised by a neighbour lengthening its own interval (README: 21.6
        against 17.2 bit/s per vessel).
 
-    Under ``[communication] coding = "change"`` the loss evidence of rules 1-3
-    also resynchronises the code: the leader's repeat, a sample made early by
-    silence or by the cap, a sample with a large innovation and the answer to
-    a request (its asker may have lost a change) carry the full index pair
-    (:attr:`Strategy.full_requested`); only a silence (rule 2) starts the
-    change code's fallback. A suspicion (rule 5) is no proof of loss -- it also
-    follows a neighbour lengthening its interval on an ideal link -- so the
-    suspecting vessel's own sample, and rule 6's, stay in the change code.
+    Under ``[communication] coding = "change"`` the code is resynchronised **by
+    request** (``communication.lt_change_full = "request"``, the default): the
+    receiver, not the sender, knows that a message was lost, so a receiver
+    that finds a sender unsynchronised (the parity of an unchanged message, a
+    change out of range, a gap) asks it as in rule 5, and asks again while the
+    sender stays unsynchronised; only the answer to a request carries the full
+    pair (:attr:`Strategy.full_requested`) besides the code's own full pairs
+    (first message, a change of more than one level, every ``change_full_s``)
+    and the leader's repeat. A request received starts the asked vessel's
+    fallback of ``lt_request_fallback_s`` (its other receivers may have lost
+    the same message), as do its own findings (a desynchronisation, rule 2's
+    silence). Rule 5's suspicion factor is then ``lt_request_suspect_factor``
+    (10): the parity bit and the requests on a desynchronisation catch the
+    losses of a neighbour that keeps sending, and at 3x a neighbour that
+    lengthens its interval on an ideal link looks lost (each false suspicion
+    is a request, an answer and a fallback of full pairs). On the ideal paper
+    fleet the scheme then sends fewer bits than the paper's with the change
+    code (README, "Message coding"). ``"evidence"`` is the earlier rule: the
+    leader's repeat, a sample made early by silence or by the cap, a sample
+    with a large innovation and the answer to a request carry the full pair,
+    and only a silence starts the fallback (``change_fallback_s``). In both,
+    a suspicion (rule 5) is no proof of loss, so the suspecting vessel's own
+    sample, and rule 6's, stay in the change code.
     """
 
     name = "self-triggered-lt"

@@ -1,19 +1,23 @@
 """The loss-tolerance table of the README: the paper's scheme against ``self-triggered-lt`` under loss.
 
 Runs the paper scenario in-process (40 s) for ``self-triggered``, ``self-triggered-lt`` with rules
-1-4 only (``communication.lt_request`` off, ``communication.lt_blind_sample_s`` = 0) and
-``self-triggered-lt`` with its defaults, on ideal links, under 40 % Bernoulli loss and under 40 %
-Gilbert-Elliott loss with a mean burst of 5 messages, over seeds, and prints per cell how many runs
-stay within 0.5 m over the second half ("within"), how many settle (every vessel within 0.5 m over
-the final quarter), the range of the largest error, the mean steady-state RMS error and the
-information bit/s per vessel.
+1-4 only (``communication.lt_request`` off, ``communication.lt_blind_sample_s`` = 0, no drift cap),
+``self-triggered-lt`` without rule 3's drift cap (``communication.lt_drift_cap`` off: the rules 1-6
+of before) and ``self-triggered-lt`` with its defaults, on ideal links, under 40 % Bernoulli loss and
+under 40 % Gilbert-Elliott loss with a mean burst of 5 messages, over seeds, and prints per cell how
+many runs stay within 0.5 m over the second half ("within"), how many settle (every vessel within
+0.5 m over the final quarter), the range of the largest error, the mean steady-state RMS error, the
+information bit/s per vessel and the seeds that miss.
 
-Usage: ``.venv/bin/python scripts/loss_tolerance.py [--jobs 2] [--burst-seeds 40] [--loss-seeds 20]``
+Usage: ``.venv/bin/python scripts/loss_tolerance.py [--jobs 2] [--burst-seeds 80] [--loss-seeds 40]
+[--coding index|change] [--defaults '{"communication.lt_suspect_factor": 5}']`` (``--defaults``: registry
+overrides applied to every variant).
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 from concurrent.futures import ProcessPoolExecutor
 
 from usvfleet.config import defaults as D
@@ -23,18 +27,21 @@ from usvfleet.inproc import simulate
 
 VARIANTS = (("paper", "self-triggered", {}),
             ("lt rules 1-4", "self-triggered-lt",
-             {"communication__lt_request": False, "communication__lt_blind_sample_s": 0.0}),
+             {"communication__lt_request": False, "communication__lt_blind_sample_s": 0.0,
+              "communication__lt_drift_cap": False}),
+            ("lt no drift cap", "self-triggered-lt", {"communication__lt_drift_cap": False}),
             ("lt (default)", "self-triggered-lt", {}))
 
 
-def run_one(task: tuple[str, dict, str, int]) -> tuple[float, float, float, float]:
+def run_one(task: tuple[str, dict, str, int, str]) -> tuple[float, float, float, float]:
     """(max error over the second half m, steady-state RMS m, settled 0/1, bit/s per vessel) of one run."""
-    strategy, defaults, model, seed = task
+    strategy, defaults, model, seed, coding = task
     D.reset_defaults()  # a pool worker runs several tasks
     D.set_defaults(**defaults)
     data = S.load("paper").model_dump(mode="python")
     data["seed"] = seed
     data["communication"]["strategy"] = strategy
+    data["communication"]["coding"] = coding
     if model != "ideal":
         data["network"]["default"].update(loss_model=model, loss=0.4)
         if model == "gilbert":
@@ -47,18 +54,24 @@ def run_one(task: tuple[str, dict, str, int]) -> tuple[float, float, float, floa
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--jobs", type=int, default=2)
-    ap.add_argument("--loss-seeds", type=int, default=20, help="seeds of the Bernoulli cell (0..N-1)")
-    ap.add_argument("--burst-seeds", type=int, default=40, help="seeds of the Gilbert-Elliott cell (0..N-1)")
+    ap.add_argument("--loss-seeds", type=int, default=40, help="seeds of the Bernoulli cell (0..N-1)")
+    ap.add_argument("--burst-seeds", type=int, default=80, help="seeds of the Gilbert-Elliott cell (0..N-1)")
+    ap.add_argument("--coding", choices=("index", "change"), default="index")
+    ap.add_argument("--defaults", default="{}", help="JSON object of registry overrides for every variant")
     args = ap.parse_args()
+    extra = {k.replace(".", "__"): v for k, v in json.loads(args.defaults).items()}
     cells = (("ideal", 1), ("bernoulli", args.loss_seeds), ("gilbert", args.burst_seeds))
     with ProcessPoolExecutor(args.jobs) as pool:
         for model, n_seeds in cells:
             for label, strategy, defaults in VARIANTS:
-                rows = list(pool.map(run_one, [(strategy, defaults, model, s) for s in range(n_seeds)]))
+                tasks = [(strategy, {**defaults, **extra}, model, s, args.coding) for s in range(n_seeds)]
+                rows = list(pool.map(run_one, tasks))
                 worst = [r[0] for r in rows]
-                print(f"{model:9s} {label:13s} within {sum(w <= 0.5 for w in worst)}/{n_seeds} "
+                misses = [s for s, w in enumerate(worst) if w > 0.5]
+                print(f"{model:9s} {label:15s} within {n_seeds - len(misses)}/{n_seeds} "
                       f"settle {sum(r[2] > 0 for r in rows)}/{n_seeds}  max {min(worst):.2f}-{max(worst):.2f} m  "
-                      f"RMS {sum(r[1] for r in rows) / n_seeds:.3f} m  {sum(r[3] for r in rows) / n_seeds:.1f} bit/s",
+                      f"RMS {sum(r[1] for r in rows) / n_seeds:.3f} m  {sum(r[3] for r in rows) / n_seeds:.2f} bit/s"
+                      + (f"  misses {misses if len(misses) <= 12 else str(len(misses)) + ' seeds'}" if misses else ""),
                       flush=True)
 
 

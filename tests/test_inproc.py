@@ -129,12 +129,18 @@ def test_simulate_cli_writes_recording_and_figures(tmp_path):
 def test_change_code_on_an_ideal_link_runs_the_index_code_run_with_fewer_bits(strategy, tmp_path):
     from usvfleet.experiments.metrics import fate_log_totals
 
+    from usvfleet.config import defaults as D
+
     base = S.load("paper").with_overrides(duration_s=10.0)
     runs = {}
-    for coding in ("index", "change"):
-        sc = base.with_overrides(communication={**base.communication.model_dump(), "strategy": strategy,
-                                                "period_s": 0.4, "coding": coding})
-        runs[coding] = simulate(sc, tmp_path / coding)
+    try:  # self-triggered-lt's suspicion factor depends on the code (lt_request_suspect_factor): the same in both
+        D.set_defaults(communication__lt_suspect_factor=D.get("communication.lt_request_suspect_factor"))
+        for coding in ("index", "change"):
+            sc = base.with_overrides(communication={**base.communication.model_dump(), "strategy": strategy,
+                                                    "period_s": 0.4, "coding": coding})
+            runs[coding] = simulate(sc, tmp_path / coding)
+    finally:
+        D.reset_defaults()
     a, b = runs["index"], runs["change"]
     # every index reaches its receivers unchanged: the same run bit for bit, only the bits differ
     assert np.array_equal(a.recorder.positions, b.recorder.positions)
