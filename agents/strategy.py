@@ -40,6 +40,7 @@ class VesselAgent(Protocol):
     gap_limit_s: dict[int, float]  # per sender: its silence limit, cfg.sender_silence_s (s)
     asks: bool  # sends and answers requests (self-triggered-lt rule 5)
     requested: bool  # a neighbour asked this vessel for a sample
+    decoders: dict[int, Any]  # change code: per sender its ChangeDecoder (empty under the index code)
 
     def due(self, t: float) -> bool: ...
     def replace_held(self, sender: int, value: tuple[float, float] | None = None) -> None: ...
@@ -218,7 +219,18 @@ class LossTolerantSelfTriggered(SelfTriggered):
        sample with a smaller innovation lets the cap grow by ``cap_growth``
        back towards ``tau_max``. On an ideal link innovations come only from
        quantization and stay mostly small, so the scheme sends about what the
-       original does.
+       original does. **The drift cap** (``communication.lt_drift_cap``): the
+       innovation divided by the interval since the previous sample is the
+       rate at which the prediction drifted from the truth, so the next
+       interval is also capped at ``band x interval / innovation`` (at least
+       ``tau_floor_s``), the time the prediction error takes to reach the band
+       again at that rate. The halving alone misses both failures seen at the
+       edge of 0.5 m: a neighbour's index held 9 levels off its velocity after
+       a burst (an innovation of 0.19 m within 0.07 s, under 2 x the band, then
+       0.44 s without a sample: 0.52 m), and a vessel with tau_max = 5 s
+       drifting 0.1-0.2 m/s on quantization alone for 4-5 s (0.53 m). The
+       Step 1 crossing bounds the *predicted* error by the band; this bounds
+       the prediction's error by it, as far as the last drift tells.
     4. **A silent neighbour's held index** is replaced (``communication.lt_stale``):
        by the vessel's own last broadcast index (``"own"``, the default: in a
        settled formation every vessel moves with the leader, so the own velocity
@@ -256,14 +268,29 @@ class LossTolerantSelfTriggered(SelfTriggered):
        raised by a neighbour lengthening its own interval (README: 21.6
        against 17.2 bit/s per vessel).
 
-    Under ``[communication] coding = "change"`` the loss evidence of rules 1-3
-    also resynchronises the code: the leader's repeat, a sample made early by
-    silence or by the cap, a sample with a large innovation and the answer to
-    a request (its asker may have lost a change) carry the full index pair
-    (:attr:`Strategy.full_requested`); only a silence (rule 2) starts the
-    change code's fallback. A suspicion (rule 5) is no proof of loss -- it also
-    follows a neighbour lengthening its interval on an ideal link -- so the
-    suspecting vessel's own sample, and rule 6's, stay in the change code.
+    Under ``[communication] coding = "change"`` the code is resynchronised **by
+    request** (``communication.lt_change_full = "request"``, the default): the
+    receiver, not the sender, knows that a message was lost, so a receiver
+    that finds a sender unsynchronised (the parity of an unchanged message, a
+    change out of range, a gap) asks it as in rule 5, and asks again while the
+    sender stays unsynchronised; only the answer to a request carries the full
+    pair (:attr:`Strategy.full_requested`) besides the code's own full pairs
+    (first message, a change of more than one level, every ``change_full_s``)
+    and the leader's repeat. A request received starts the asked vessel's
+    fallback of ``lt_request_fallback_s`` (its other receivers may have lost
+    the same message), as do its own findings (a desynchronisation, rule 2's
+    silence). Rule 5's suspicion factor is then ``lt_request_suspect_factor``
+    (10): the parity bit and the requests on a desynchronisation catch the
+    losses of a neighbour that keeps sending, and at 3x a neighbour that
+    lengthens its interval on an ideal link looks lost (each false suspicion
+    is a request, an answer and a fallback of full pairs). On the ideal paper
+    fleet the scheme then sends fewer bits than the paper's with the change
+    code (README, "Message coding"). ``"evidence"`` is the earlier rule: the
+    leader's repeat, a sample made early by silence or by the cap, a sample
+    with a large innovation and the answer to a request carry the full pair,
+    and only a silence starts the fallback (``change_fallback_s``). In both,
+    a suspicion (rule 5) is no proof of loss, so the suspecting vessel's own
+    sample, and rule 6's, stay in the change code.
     """
 
     name = "self-triggered-lt"
@@ -282,6 +309,7 @@ class LossTolerantSelfTriggered(SelfTriggered):
         self.rx_seen: dict[int, float] = {}  # per neighbour: its latest reception seen by rule 5 (s)
         self.rx_gap: dict[int, float] = {}  # per neighbour: interval between its latest two receptions (s)
         self.suspect_mark: dict[int, float] = {}  # per neighbour: when it was last suspected (s)
+        self.unsynced: list[int] = []  # neighbours found unsynchronised since the last requests (change code)
 
     def _silent_sender(self, agent, t_s: float) -> bool:
         cfg = agent.cfg
@@ -327,17 +355,20 @@ class LossTolerantSelfTriggered(SelfTriggered):
         self.suspected.clear()
         suspect = agent.asks and self._suspect_sender(agent, t_s)
         self.full_requested = False
+        by_request = agent.asks and cfg.lt_change_full == "request"
         last = agent.last_trigger_s
         if not due and last is not None:
             since = t_s - last
             if since + DUE_EPS_S >= cfg.trigger.tau_min_s:
                 silent = self._silent_sender(agent, t_s)
+                capped = since >= self.cap_s - DUE_EPS_S
+                due = silent or agent.requested or capped or suspect
                 # change code: a sample made early by silence or by the cap resynchronises (a full
                 # pair), and so does the answer to a request (the asker may have lost a change). A
                 # suspicion (rule 5) is no proof of loss -- it also follows a neighbour lengthening its
-                # interval on an ideal link -- so its own sample and rule 6's stay in the change code
-                self.full_requested = silent or agent.requested or since >= self.cap_s - DUE_EPS_S
-                due = self.full_requested or suspect
+                # interval on an ideal link -- so its own sample and rule 6's stay in the change code.
+                # lt_change_full = "request": only the answer; the receiver that lost a message asks for it
+                self.full_requested = agent.requested or (not by_request and (silent or capped))
                 blind = cfg.lt_blind_sample_s
                 if not due and blind > 0.0 and cfg.sees_leader and since + DUE_EPS_S >= blind:
                     due = t_s - agent.last_rx_s.get(0, 0.0) > agent.gap_limit_s[0]  # rule 6
@@ -355,26 +386,37 @@ class LossTolerantSelfTriggered(SelfTriggered):
                     agent.replace_held(j, value)
         agent.record_fixes(t_s, measurement, psi_rad)
         if last is not None:
-            ex, ey = agent.error_from(measurement, psi_rad)
-            innovation = max(abs(ex - agent.se[0]), abs(ey - agent.se[1]))
-            if innovation > cfg.lt_innovation_gain * cfg.trigger.band(t_s):
+            innovation = self._innovation(agent, measurement, psi_rad)
+            band = cfg.trigger.band(t_s)
+            if innovation > cfg.lt_innovation_gain * band:
                 self.cap_s = max(cfg.lt_tau_floor_s, 0.5 * min(self.cap_s, t_s - last))
-                self.full_requested = True
+                self.full_requested = self.full_requested or not by_request
             else:
                 self.cap_s = min(cfg.trigger.tau_max_s, self.cap_s * cfg.lt_cap_growth)
+            if cfg.lt_drift_cap and innovation > 0.0:  # the time the prediction error takes to reach the band
+                self.cap_s = min(self.cap_s, max(cfg.lt_tau_floor_s, band * (t_s - last) / innovation))
         return True, measurement
+
+    @staticmethod
+    def _innovation(agent, measurement: RelativeMeasurement, psi_rad: float) -> float:
+        """Measured minus predicted sampled error, the larger axis (m): how wrong the prediction is."""
+        ex, ey = agent.error_from(measurement, psi_rad)
+        return max(abs(ex - agent.se[0]), abs(ey - agent.se[1]))
 
     def requests(self, agent, t_s):
         cfg = agent.cfg
         if not agent.asks:
             return []
-        for j in self.silent + self.suspected:
+        by_request = cfg.lt_change_full == "request" and bool(agent.decoders)
+        for j in self.silent + self.suspected + self.unsynced:
             if j != 0 and j not in self.asking:  # the leader is not asked: it repeats (rule 1)
                 self.asking[j] = (t_s, t_s, cfg.lt_request_retry_s)
+        self.unsynced.clear()
         out = []
         limits = agent.gap_limit_s  # per sender: its silence limit (s)
         for j, (asked_s, due_s, retry_s) in list(self.asking.items()):
-            if agent.last_rx_s.get(j, -math.inf) > asked_s:  # j was heard since the last request
+            # j was heard since the last request (and, when resynchronising by request, in sync again)
+            if agent.last_rx_s.get(j, -math.inf) > asked_s and not (by_request and not agent.decoders[j].synced):
                 del self.asking[j]
             elif t_s + DUE_EPS_S >= due_s:
                 out.append(j)
@@ -384,6 +426,8 @@ class LossTolerantSelfTriggered(SelfTriggered):
     def on_unsynced(self, agent, sender):
         if agent.cfg.lt_stale == "own" and sender != 0:  # rule 4 while the change code is unsynchronised
             agent.replace_held(sender)
+        if agent.asks and agent.cfg.lt_change_full == "request":  # ask the sender for the full pair
+            self.unsynced.append(sender)
 
     def leader_interval_s(self, period_s, repeat_s):
         return repeat_s
