@@ -280,12 +280,13 @@ class LossTolerantSelfTriggered(SelfTriggered):
     fallback of ``lt_request_fallback_s`` (its other receivers may have lost
     the same message), as do its own findings (a desynchronisation, rule 2's
     silence). Rule 5's suspicion factor is then ``lt_request_suspect_factor``
-    (10): the parity bit and the requests on a desynchronisation catch the
-    losses of a neighbour that keeps sending, and at 3x a neighbour that
-    lengthens its interval on an ideal link looks lost (each false suspicion
-    is a request, an answer and a fallback of full pairs). On the ideal paper
-    fleet the scheme then sends fewer bits than the paper's with the change
-    code (README, "Message coding"). ``"evidence"`` is the earlier rule: the
+    (3, as under the index code). At 3x a neighbour that lengthens its
+    interval on an ideal link looks lost (each false suspicion is a request,
+    an answer and a fallback of full pairs: 14.0 bit/s per vessel on the ideal
+    paper fleet); the parity bit and the requests on a desynchronisation
+    already catch the losses of a neighbour that keeps sending, so 10 fires no
+    false suspicion there and sends fewer bits than the paper's scheme (10.6),
+    but holds fewer burst seeds (README, "Message coding"). ``"evidence"`` is the earlier rule: the
     leader's repeat, a sample made early by silence or by the cap, a sample
     with a large innovation and the answer to a request carry the full pair,
     and only a silence starts the fallback (``change_fallback_s``). In both,

@@ -100,11 +100,12 @@ DEFAULTS: dict[str, Any] = {
     # that a receiver of its messages lost one, so the others may have too (one full-pair interval,
     # change_full_s)
     "communication.lt_request_fallback_s": 3.0,
-    # ... and under "request", rule 5's suspicion factor (replaces lt_suspect_factor): the parity bit and the
-    # requests on a desynchronisation already catch the losses of a neighbour that keeps sending, so a
-    # suspicion needs a longer silence; 10 is above the largest lengthening of consecutive intervals of
-    # self-triggered-lt on the ideal paper fleet (4.3x), where no suspicion then fires (README, "Message coding")
-    "communication.lt_request_suspect_factor": 10.0,
+    # ... and under "request", rule 5's suspicion factor (replaces lt_suspect_factor). 3 (as under the index
+    # code) holds every burst seed that periodic-index holds, at 1.63x fewer ideal-link bits than its best
+    # setting; 10, above the largest lengthening of consecutive intervals on the ideal paper fleet (4.3x),
+    # fires no false suspicion there and gives 2.15x, but it was chosen on the seeds it was measured on and
+    # holds fewer fresh burst seeds (36 of 40): README, "Message coding"
+    "communication.lt_request_suspect_factor": 3.0,
     # change code ([communication] coding = "change", usvfleet/agents/quantizer.py): every sender sends
     # the full index pair at least this often (s), so that a receiver that lost a change resynchronises
     "communication.change_full_s": 3.0,
@@ -220,6 +221,7 @@ CHOICES: dict[str, tuple[str, ...]] = {
     "fleet.receive": ("fifo", "direct", "thread"),
     "fleet.spawn": ("fork", "exec"),
     "viz.live_stream": ("decimated", "full"),
+    "communication.lt_change_full": ("evidence", "request"),
 }
 
 #: Integer defaults whose range is not ``>= 0``: (lowest, highest).
