@@ -111,7 +111,10 @@ def test_group_kill_takes_the_grandchild(tmp_path: Path) -> None:
 
 def test_crashing_child_is_reported_by_name(tmp_path: Path) -> None:
     with ProcessGroup(tmp_path / "logs", grace_s=1.0) as group:
-        group.spawn("steady", write_script(tmp_path, "steady", COOPERATIVE))
+        steady = group.spawn("steady", write_script(tmp_path, "steady", COOPERATIVE))
+        # its SIGTERM handler must be in place before the shutdown at the end (a loaded CI machine
+        # once reached the shutdown first: the child died of the signal, -15)
+        wait_log(steady.log_path, "READY")
         crasher = group.spawn("agent-3", write_script(tmp_path, "crasher", CRASHER))
         exited: list[tuple[str, int]] = []
         deadline = time.monotonic() + 15.0
