@@ -1,6 +1,6 @@
 """Benchmark: how far the fleet runtime is from the limit of its transport, in one run.
 
-Run: ``.venv/bin/python bench/bench_limit.py [--duration 40] [--round-trips 3000] [--paced]``.
+Run: ``.venv/bin/python bench/bench_limit.py [--duration 40] [--round-trips 3000] [--pairs 2] [--paced]``.
 
 Prints, measured in this one run on this machine:
 
@@ -16,7 +16,9 @@ Prints, measured in this one run on this machine:
    start-up + shutdown wall time;
 4. the ratio CPU per step / (deliveries per step x ping-pong cost per message
    + in-process compute per step) (target <= 1.3) and the real-time factor
-   with viz over without (target >= 0.9);
+   with viz over without (target >= 0.9), per pair of runs (``--pairs``, in
+   the order AB, BA, ...: the speed of a shared VM drifts) and their
+   geometric mean;
 5. with ``--paced``: late commands of 20 vessels at dt 10 ms, 50 vessels at
    dt 20 ms and 50 vessels at dt 10 ms, paced at speed 1, and for each where a
    step's time goes (``fleet.trace_steps``: the delay after the plant's tick
@@ -30,6 +32,7 @@ printed at the start.
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import sys
 import tempfile
@@ -84,6 +87,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--duration", type=float, default=40.0, help="simulated seconds of the paper runs")
     ap.add_argument("--round-trips", type=int, default=3000)
     ap.add_argument("--paced", action="store_true", help="also the paced runs of 20 and 50 vessels")
+    ap.add_argument("--pairs", type=int, default=2, help="pairs of paper runs with and without viz (AB, BA, ...)")
     args = ap.parse_args(argv)
     print(f"load average at start: {os.getloadavg()[0]:.1f} (2 cores)")
 
@@ -101,18 +105,28 @@ def main(argv: list[str] | None = None) -> int:
     print(f"in-process paper         {args.duration / inproc_wall:6.1f}x real time, compute {compute_ms:.3f} ms/step "
           f"of CPU")
 
-    with_viz = fleet(paper, viz=True)
-    print(describe("fleet paper, viz + rrd", with_viz))
-    without = fleet(paper, viz=False)
-    print(describe("fleet paper, no viz", without))
+    # pairs in the order AB, BA, AB, ...: the machine's speed drifts (a shared VM), and a drift then
+    # favours neither side of the with / without viz ratio
+    runs: dict[bool, list[dict]] = {True: [], False: []}
+    pair_ratios = []
+    for i in range(args.pairs):
+        pair = {}
+        for viz in ((True, False) if i % 2 == 0 else (False, True)):
+            pair[viz] = fleet(paper, viz=viz)
+            runs[viz].append(pair[viz])
+            print(describe("fleet paper, viz + rrd" if viz else "fleet paper, no viz", pair[viz]))
+        pair_ratios.append(pair[True]["realtime_factor"] / pair[False]["realtime_factor"])
 
-    for name, s in (("with viz", with_viz), ("without viz", without)):
-        f = s["processes"]["fleet"]
-        limit = f["deliveries_per_step"] * per_msg_ms + compute_ms
-        print(f"  ratio {name:<12} CPU/step / (deliveries x ping-pong + compute) = "
-              f"{f['cpu_clock_per_step_ms']:.2f} / {limit:.2f} = {f['cpu_clock_per_step_ms'] / limit:.2f}  (target <= 1.3)")
-    print(f"  real-time factor with viz / without = {with_viz['realtime_factor'] / without['realtime_factor']:.2f}"
-          f"  (target >= 0.9);  fleet / in-process = {without['realtime_factor'] * inproc_wall / args.duration:.3f}")
+    for name, viz in (("with viz", True), ("without viz", False)):
+        for s in runs[viz]:
+            f = s["processes"]["fleet"]
+            limit = f["deliveries_per_step"] * per_msg_ms + compute_ms
+            print(f"  ratio {name:<12} CPU/step / (deliveries x ping-pong + compute) = "
+                  f"{f['cpu_clock_per_step_ms']:.2f} / {limit:.2f} = {f['cpu_clock_per_step_ms'] / limit:.2f}  (target <= 1.3)")
+    geo = math.exp(sum(math.log(r) for r in pair_ratios) / len(pair_ratios))
+    best_without = max(s["realtime_factor"] for s in runs[False])
+    print(f"  real-time factor with viz / without, per pair: {', '.join(f'{r:.2f}' for r in pair_ratios)}; "
+          f"geometric mean {geo:.2f}  (target >= 0.9);  fleet / in-process = {best_without * inproc_wall / args.duration:.3f}")
 
     if args.paced:
         for dt in (0.01, 0.02):
