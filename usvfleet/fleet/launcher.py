@@ -533,6 +533,11 @@ def launch(sc: S.Scenario, out: Path, *, clock: str = "lockstep", speed: float =
                 never_started: list[str] = []
                 exited_at: dict[str, float] = {}  # participants that exited (code 0) while the clock ran
 
+                def router_silent() -> bool:
+                    """This launcher's view through the router lost every token while the router process runs."""
+                    return (group.returncodes().get("router") is None and "router" in group.children
+                            and not alive.alive() & (participants | {"plant"}))
+
                 def lost() -> str | None:
                     # only while the plant runs: after its stop marker everyone leaves
                     codes = group.returncodes()
@@ -562,9 +567,7 @@ def launch(sc: S.Scenario, out: Path, *, clock: str = "lockstep", speed: float =
                         elif now - gone_since.setdefault(n, now) >= D.get("fleet.lost_grace_s"):
                             # every token gone at once: the launcher's own view through the router went
                             # (a frozen router), not each participant
-                            if codes.get("router") is None and "router" in group.children and not present & participants:
-                                return "router"
-                            return n
+                            return "router" if router_silent() else n
                     return None
 
                 def describe_lost(name: str) -> str:
@@ -585,8 +588,7 @@ def launch(sc: S.Scenario, out: Path, *, clock: str = "lockstep", speed: float =
                 def explain(failure_text: str) -> str:
                     # a participant that failed because the router froze (its session could not even close)
                     # is not the cause: say so when this launcher's view through the router lost everyone
-                    if (group.returncodes().get("router") is None and "router" in group.children
-                            and not alive.alive() & (participants | {"plant"})):
+                    if router_silent():
                         return f"{describe_lost('router')}; first failure: {failure_text}"
                     return failure_text
 

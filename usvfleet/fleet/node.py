@@ -101,13 +101,21 @@ class FleetProcess:
         self._subs.append(self.inbox.subscribe(key, kind))
         self.declared_keys.append(key)
 
+    def subscribe_callback(self, key: str, callback: Any) -> None:
+        """Subscribe ``key`` with ``callback(sample)`` run on Zenoh's network thread (no inbox, no Python thread).
+
+        Its samples are not counted as deliveries: the callback counts them (``other_deliveries``).
+        """
+        self._subs.append(self.session.declare_subscriber(key, zenoh.handlers.Callback(callback, indirect=False)))
+        self.declared_keys.append(key)
+
     def deliveries(self) -> int:
         """Messages this process has received so far (samples, query replies, queries served)."""
         return self.inbox.received + self.other_deliveries
 
     def mark_clock(self, phase: str) -> None:
         """Note CPU time and deliveries at the ``"start"`` or ``"stop"`` of the clock phase (first call counts)."""
-        if phase not in self._clock:  # called every step: the CPU clock is a system call here (~20 us)
+        if phase not in self._clock:  # called every step: read the CPU clock (a system call) once per phase
             self._clock[phase] = (time.process_time(), self.deliveries())
 
     def clock_figures(self) -> dict[str, Any]:

@@ -113,9 +113,7 @@ class PlantProcess:
             # vessels at dt 10 ms: 2000 fewer per second of wall time)
             self.paced_cmds = np.zeros((self.n, 2))
             self.wall0 = 0.0
-            fp._subs.append(fp.session.declare_subscriber(keys.cmd_all, zenoh.handlers.Callback(
-                self._on_paced_cmd, indirect=False)))
-            fp.declared_keys.append(keys.cmd_all)
+            fp.subscribe_callback(keys.cmd_all, self._on_paced_cmd)
 
     # ------------------------------------------------------------ sensing
     def _serve_sense(self, query: zenoh.Query, vid: int) -> None:
