@@ -356,7 +356,7 @@ class LossTolerantSelfTriggered(SelfTriggered):
         self.suspected.clear()
         suspect = agent.asks and self._suspect_sender(agent, t_s)
         self.full_requested = False
-        by_request = agent.asks and cfg.lt_change_full == "request"
+        by_request = cfg.resync_by_request
         last = agent.last_trigger_s
         if not due and last is not None:
             since = t_s - last
@@ -408,7 +408,7 @@ class LossTolerantSelfTriggered(SelfTriggered):
         cfg = agent.cfg
         if not agent.asks:
             return []
-        by_request = cfg.lt_change_full == "request" and bool(agent.decoders)
+        by_request = cfg.resync_by_request
         for j in self.silent + self.suspected + self.unsynced:
             if j != 0 and j not in self.asking:  # the leader is not asked: it repeats (rule 1)
                 self.asking[j] = (t_s, t_s, cfg.lt_request_retry_s)
@@ -427,7 +427,7 @@ class LossTolerantSelfTriggered(SelfTriggered):
     def on_unsynced(self, agent, sender):
         if agent.cfg.lt_stale == "own" and sender != 0:  # rule 4 while the change code is unsynchronised
             agent.replace_held(sender)
-        if agent.asks and agent.cfg.lt_change_full == "request":  # ask the sender for the full pair
+        if agent.cfg.resync_by_request:  # ask the sender for the full pair
             self.unsynced.append(sender)
 
     def leader_interval_s(self, period_s, repeat_s):

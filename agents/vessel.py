@@ -104,11 +104,12 @@ class AgentConfig:
     # rule 3: the next interval is also capped at the time the prediction error, drifting at the rate the last
     # sample measured (innovation / interval), takes to reach the band (off: only the halving on a large innovation)
     lt_drift_cap: bool = False
-    # change code: which of self-triggered-lt's samples carry the full pair: every sample made on loss evidence
-    # ("evidence": silence, the cap, a large innovation, an answer to a request; a silence starts the fallback),
-    # or only the answer to a request ("request": a receiver that finds a sender unsynchronised asks it, and
-    # the request received starts the asked vessel's fallback)
-    lt_change_full: Literal["evidence", "request"] = "evidence"
+    # change code, self-triggered-lt with requests: only the answer to a request carries the full pair, a
+    # receiver that finds a sender unsynchronised asks it, and the request received starts the asked vessel's
+    # fallback (communication.lt_change_full = "request"; resolved once by the builder). False: every sample
+    # made on loss evidence carries the full pair (silence, the cap, a large innovation, an answer to a
+    # request) and a silence starts the fallback
+    resync_by_request: bool = False
     lt_blind_sample_s: float = 0.0  # rule 6: sample at least this often while the leader is silent (s; 0: off)
     observer: Literal["eso", "feedforward", "none"] = "eso"
     autopilot: AutopilotParams | None = None  # None: the plant takes (u_r, r_r) (kinematic model)
@@ -388,7 +389,7 @@ class VesselAgent:
                 elif target in (cfg.vessel_id, REQUEST_ALL):
                     self.requested = True
                     self.requests_received += 1
-                    if cfg.lt_change_full == "request":  # the asker lost a message: resynchronise (fallback)
+                    if cfg.resync_by_request:  # the asker lost a message: resynchronise (fallback)
                         self.loss_seen_s = t_s
                 continue
             if value is None:  # change code, sender unsynchronised: alive, but nothing to apply

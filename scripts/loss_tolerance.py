@@ -10,8 +10,9 @@ many runs stay within 0.5 m over the second half ("within"), how many settle (ev
 information bit/s per vessel and the seeds that miss.
 
 Usage: ``.venv/bin/python scripts/loss_tolerance.py [--jobs 2] [--burst-seeds 80] [--loss-seeds 40]
-[--coding index|change] [--defaults '{"communication.lt_suspect_factor": 5}']`` (``--defaults``: registry
-overrides applied to every variant).
+[--burst-first 0] [--loss-first 0] [--coding index|change] [--defaults '{"communication.lt_suspect_factor": 5}']``
+(``--defaults``: registry overrides applied to every variant; ``--*-first``: the first seed of a cell, e.g.
+the fresh seeds of the README: ``--burst-first 80 --burst-seeds 40 --loss-first 40 --loss-seeds 20``).
 """
 
 from __future__ import annotations
@@ -54,20 +55,24 @@ def run_one(task: tuple[str, dict, str, int, str]) -> tuple[float, float, float,
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--jobs", type=int, default=2)
-    ap.add_argument("--loss-seeds", type=int, default=40, help="seeds of the Bernoulli cell (0..N-1)")
-    ap.add_argument("--burst-seeds", type=int, default=80, help="seeds of the Gilbert-Elliott cell (0..N-1)")
+    ap.add_argument("--loss-seeds", type=int, default=40, help="number of seeds of the Bernoulli cell")
+    ap.add_argument("--burst-seeds", type=int, default=80, help="number of seeds of the Gilbert-Elliott cell")
+    ap.add_argument("--loss-first", type=int, default=0, help="first seed of the Bernoulli cell")
+    ap.add_argument("--burst-first", type=int, default=0, help="first seed of the Gilbert-Elliott cell")
     ap.add_argument("--coding", choices=("index", "change"), default="index")
     ap.add_argument("--defaults", default="{}", help="JSON object of registry overrides for every variant")
     args = ap.parse_args()
     extra = {k.replace(".", "__"): v for k, v in json.loads(args.defaults).items()}
-    cells = (("ideal", 1), ("bernoulli", args.loss_seeds), ("gilbert", args.burst_seeds))
+    cells = (("ideal", range(1)), ("bernoulli", range(args.loss_first, args.loss_first + args.loss_seeds)),
+             ("gilbert", range(args.burst_first, args.burst_first + args.burst_seeds)))
     with ProcessPoolExecutor(args.jobs) as pool:
-        for model, n_seeds in cells:
-            for label, strategy, defaults in VARIANTS:
-                tasks = [(strategy, {**defaults, **extra}, model, s, args.coding) for s in range(n_seeds)]
+        for model, seeds in cells:
+            n_seeds = len(seeds)
+            for label, strategy, defaults in VARIANTS if n_seeds else ():
+                tasks = [(strategy, {**defaults, **extra}, model, s, args.coding) for s in seeds]
                 rows = list(pool.map(run_one, tasks))
                 worst = [r[0] for r in rows]
-                misses = [s for s, w in enumerate(worst) if w > 0.5]
+                misses = [s for s, w in zip(seeds, worst) if w > 0.5]
                 print(f"{model:9s} {label:15s} within {n_seeds - len(misses)}/{n_seeds} "
                       f"settle {sum(r[2] > 0 for r in rows)}/{n_seeds}  max {min(worst):.2f}-{max(worst):.2f} m  "
                       f"RMS {sum(r[1] for r in rows) / n_seeds:.3f} m  {sum(r[3] for r in rows) / n_seeds:.2f} bit/s"

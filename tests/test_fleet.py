@@ -318,12 +318,17 @@ action = "heal"
 """
 
 
-def test_fleet_equals_inprocess_under_impairments(tmp_path):
+def _impaired_paper(tmp_path) -> Path:
+    """The paper scenario with the IMPAIRED network, written to ``tmp_path/impaired.toml``."""
     base = S.load("paper").to_toml()
     assert "[network]" in base
-    text = base[: base.index("[network]")] + IMPAIRED
     f = tmp_path / "impaired.toml"
-    f.write_text(text)
+    f.write_text(base[: base.index("[network]")] + IMPAIRED)
+    return f
+
+
+def test_fleet_equals_inprocess_under_impairments(tmp_path):
+    f = _impaired_paper(tmp_path)
     sc = S.load(f).with_overrides(duration_s=6.0)
     ref = simulate(sc, tmp_path / "inproc")
     out = tmp_path / "fleet"
@@ -350,9 +355,7 @@ def test_fleet_equals_inprocess_under_impairments(tmp_path):
 def test_fleet_equals_inprocess_with_the_change_code_and_requests(tmp_path):
     """coding = "change" (1/3/10-bit messages, per-message airtime) under loss, corruption and a partition,
     with self-triggered-lt's requests (several messages of a vessel in one step)."""
-    base = S.load("paper").to_toml()
-    f = tmp_path / "impaired.toml"
-    f.write_text(base[: base.index("[network]")] + IMPAIRED)
+    f = _impaired_paper(tmp_path)
     sc = S.load(f)
     net = sc.network.model_dump(mode="json")
     net["default"].update(corrupt=0.05, rate_bps=300.0)  # airtime of 49, 51 or 58 bits: the queue sees the size

@@ -334,7 +334,7 @@ def test_change_code_resynchronises_by_request() -> None:
 
     sc = _coded("self-triggered-lt", "change")
     asker, asked = build_agent(sc, 1), build_agent(sc, 2)
-    assert asker.cfg.lt_change_full == "request" and asker.cfg.lt_suspect_factor == 3.0
+    assert asker.cfg.resync_by_request and asker.cfg.lt_suspect_factor == 3.0
     still = lambda a: RelativeMeasurement(tuple((-5.0, 5.0) for _ in a.cfg.neighbours), (0.0, 0.0))  # noqa: E731
     enc = ChangeEncoder(ChangeCodec(31), float("inf"))
     full = enc.encode((4, 1), 0.0, full=True)

@@ -28,6 +28,7 @@ def vessel_config(sc: Scenario, fp: FleetParams, vid: int) -> AgentConfig:
     trig = TriggerParams(omega=fp.omega, delta=vp.delta, tau_min_s=vp.tau_min_s, tau_max_s=vp.tau_max_s, g0_m=fp.g0_m,
                          gamma_inf=fp.gamma_inf, gamma=fp.gamma, m_bound=fp.m_bound, phi_variant=sc.switches.phi)
     g = sc.guidance
+    by_request = resync_by_request(sc)
     return AgentConfig(
         vessel_id=vid, neighbours=vp.neighbours, sees_leader=vp.sees_leader, degree=vp.degree, offset_m=vp.offset_m,
         neighbour_offsets_m=vp.neighbour_offsets_m, trigger=trig, dt_s=sc.dt_s, v0_mps=sc.quantizer.v0_mps,
@@ -37,36 +38,32 @@ def vessel_config(sc: Scenario, fp: FleetParams, vid: int) -> AgentConfig:
         strategy=sc.communication.strategy, period_s=sc.communication.period_s,
         coding=sc.communication.coding, change_full_s=D.get("communication.change_full_s"),
         change_unsynced=D.get("communication.change_unsynced"),
-        change_fallback_s=change_fallback_s(sc),
+        change_fallback_s=D.get("communication.lt_request_fallback_s" if by_request else "communication.change_fallback_s"),
         sender_silence_s=sender_silence(sc, fp, vid), sender_slack_s=sender_slack(sc, fp, vid),
         lt_innovation_gain=D.get("communication.lt_innovation_gain"),
         lt_tau_floor_s=D.get("communication.lt_tau_floor_s"), lt_cap_growth=D.get("communication.lt_cap_growth"),
         lt_stale=D.get("communication.lt_stale"), lt_request=D.get("communication.lt_request"),
         lt_request_retry_s=D.get("communication.lt_request_retry_s"),
-        lt_suspect_factor=D.get("communication.lt_request_suspect_factor" if resync_by_request(sc)
+        lt_suspect_factor=D.get("communication.lt_request_suspect_factor" if by_request
                                 else "communication.lt_suspect_factor"),
         lt_suspect_floor_s=D.get("communication.lt_suspect_floor_s"),
         lt_blind_sample_s=D.get("communication.lt_blind_sample_s"),
-        lt_drift_cap=D.get("communication.lt_drift_cap"), lt_change_full=D.get("communication.lt_change_full"),
+        lt_drift_cap=D.get("communication.lt_drift_cap"), resync_by_request=by_request,
         observer=sc.switches.observer, autopilot=autopilot_params(sc), lead=sc.switches.lead,
         lead_speed_floor_mps=D.get("guidance.lead_speed_floor_mps"),
     )
 
 
 def resync_by_request(sc: Scenario) -> bool:
-    """Whether the change code is resynchronised by request (self-triggered-lt, ``lt_change_full = "request"``)."""
+    """Whether the change code is resynchronised by request (self-triggered-lt, ``lt_change_full = "request"``).
+
+    Decided here once for a vessel's configuration (``AgentConfig.resync_by_request``): it also chooses
+    the fallback after a loss (``communication.lt_request_fallback_s``: started by a request received, a
+    receiver found a loss on this vessel's link) and rule 5's suspicion factor
+    (``communication.lt_request_suspect_factor``).
+    """
     return (sc.communication.coding == "change" and make_strategy(sc.communication.strategy).asks
             and D.get("communication.lt_request") and D.get("communication.lt_change_full") == "request")
-
-
-def change_fallback_s(sc: Scenario) -> float:
-    """How long (s) a vessel sends only full pairs after it found a loss (change code).
-
-    ``communication.lt_request_fallback_s`` when the code is resynchronised by request
-    (:func:`resync_by_request`): the fallback is then started by a request received (a receiver
-    found a loss on this vessel's link), not by the vessel's own receptions.
-    """
-    return D.get("communication.lt_request_fallback_s" if resync_by_request(sc) else "communication.change_fallback_s")
 
 
 def sender_slack(sc: Scenario, fp: FleetParams, vid: int) -> tuple[tuple[int, float], ...]:

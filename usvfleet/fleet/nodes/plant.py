@@ -57,9 +57,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--start-timeout", type=float, default=D.get("fleet.start_timeout_s"))
     ap.add_argument("--also-wait", action="append", default=[], help="extra process to wait for before the clock (e.g. viz)")
     args = ap.parse_args(argv)
-    # one subscription (cmd/*): a FIFO channel in lockstep; in paced mode the plant takes commands on
+    # one subscription (cmd/*), read from the inbox in lockstep; in paced mode the plant takes commands on
     # Zenoh's network thread itself (PlantProcess._on_paced_cmd) and its inbox stays empty
-    fp = FleetProcess("plant", args, subscriptions=1, receive="direct" if args.clock == "paced" else None)
+    fp = FleetProcess("plant", args, subscriptions=1)
     try:
         return PlantProcess(fp, args.start_timeout, set(args.also_wait)).run()
     finally:
