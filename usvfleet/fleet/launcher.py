@@ -40,7 +40,7 @@ from usvfleet.config.scenario import n_steps_of
 from usvfleet.errors import EXIT_FAILED, EXIT_INTERRUPTED, EXIT_INVALID, RunError
 from usvfleet.fleet.access import ENV_CREDENTIALS, AccessError, generate_access, participant_credentials
 from usvfleet.fleet.router import wait_ready_file
-from usvfleet.fleet.supervisor import ProcessGroup, proc_cpu_s
+from usvfleet.fleet.supervisor import ChildFailure, ProcessGroup, proc_cpu_s
 from usvfleet.fleet.transport import (
     EndpointError,
     Keys,
@@ -585,12 +585,21 @@ def launch(sc: S.Scenario, out: Path, *, clock: str = "lockstep", speed: float =
                     return (f"process '{name}' lost: no liveliness token or no progress while its process is "
                             "still there (frozen, stalled, or cut off from the router)")
 
-                def explain(failure_text: str) -> str:
+                def explain(failure: ChildFailure) -> str:
+                    """The failure's description, or the frozen router's or plant's that caused it."""
+                    text = failure.describe()
                     # a participant that failed because the router froze (its session could not even close)
                     # is not the cause: say so when this launcher's view through the router lost everyone
                     if router_silent():
-                        return f"{describe_lost('router')}; first failure: {failure_text}"
-                    return failure_text
+                        return f"{describe_lost('router')}; first failure: {text}"
+                    # nor is a participant that stopped with an error because the plant froze (a vessel's
+                    # sensing query gets no reply once the plant's session lease ran out): the plant's token
+                    # goes within that lease, so wait for it that long, and only for such a failure
+                    lease_s = D.get("fleet.remote_lease_ms" if allow_remote else "fleet.lease_ms") / 1000.0
+                    if (failure.name in participants and failure.returncode == 1 and "plant" in group.children
+                            and group.returncodes().get("plant") is None and not alive.wait_gone({"plant"}, lease_s)):
+                        return f"{describe_lost('plant')}; first failure: {text}"
+                    return text
 
                 status, error = _watch(group, lambda: group.returncodes().get("plant") == 0, bar.tick, lost,
                                        describe_lost=describe_lost, dropped=dropped,
@@ -759,8 +768,8 @@ def _watch(group: ProcessGroup, finished, on_idle=None, lost=None, describe_lost
 
     A process in ``optional`` (the viz process; vessels whose scheduled death the
     run survives) that fails is reported once on stderr and appended to
-    ``dropped``; the run goes on. ``explain`` may turn a failure's description
-    into one that names its cause.
+    ``dropped``; the run goes on. ``explain(failure)`` may replace a failure's
+    description by one that names its cause.
     """
     dropped = [] if dropped is None else dropped
     while True:
@@ -774,7 +783,7 @@ def _watch(group: ProcessGroup, finished, on_idle=None, lost=None, describe_lost
                   f"without it (see {failure.log_path})", file=sys.stderr, flush=True)
             failure = group.first_failure(ignore=dropped)
         if failure is not None:
-            return "failed", explain(failure.describe()) if explain is not None else failure.describe()
+            return "failed", explain(failure) if explain is not None else failure.describe()
         if finished():
             return "completed", ""
         gone = lost() if lost is not None else None
