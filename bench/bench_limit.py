@@ -5,7 +5,8 @@ Run: ``.venv/bin/python bench/bench_limit.py [--duration 40] [--round-trips 3000
 Prints, measured in this one run on this machine:
 
 1. the transport's own cost per delivered message: a ping-pong between two
-   processes through a router, with the fleet's Zenoh settings and receive
+   processes through a router, and peer to peer as on the fleet's direct data
+   path (``fleet.data_path``), with the fleet's Zenoh settings and receive
    path (``bench/bench_transport.py``);
 2. the in-process runtime on the paper scenario: real-time factor and compute
    per step;
@@ -15,7 +16,7 @@ Prints, measured in this one run on this machine:
    included, clock phase only, from ``summary.json``), deliveries per step,
    start-up + shutdown wall time;
 4. the ratio CPU per step / (deliveries per step x ping-pong cost per message
-   + in-process compute per step) (target <= 1.3) and the real-time factor
+   of their path + in-process compute per step) (target <= 1.3) and the real-time factor
    with viz over without (target >= 0.9), per pair of runs (``--pairs``, in
    the order AB, BA, ...: the speed of a shared VM drifts) and their
    geometric mean;
@@ -93,8 +94,16 @@ def main(argv: list[str] | None = None) -> int:
 
     pp = measure(args.round_trips)
     per_msg_ms = pp["cpu_per_msg_s"] * 1e3
-    print(f"transport ping-pong      CPU per message {per_msg_ms:.3f} ms (router {pp['router_share']:.0%}), "
-          f"round trip median {pp['rtt_median_s'] * 1e6:.0f} us")
+    print(f"transport ping-pong      CPU per message {per_msg_ms:.3f} ms through the router "
+          f"(router {pp['router_share']:.0%}), round trip median {pp['rtt_median_s'] * 1e6:.0f} us")
+    direct = D.get("fleet.data_path") == "direct"
+    if direct:
+        pd = measure(args.round_trips, peer=True)
+        per_msg_direct_ms = pd["cpu_per_msg_s"] * 1e3
+        print(f"                         CPU per message {per_msg_direct_ms:.3f} ms peer to peer (the direct data "
+              f"path), round trip median {pd['rtt_median_s'] * 1e6:.0f} us")
+    else:
+        per_msg_direct_ms = per_msg_ms
 
     paper = S.load("paper").with_overrides(duration_s=args.duration)
     t0, c0 = time.perf_counter(), time.process_time()
@@ -120,9 +129,11 @@ def main(argv: list[str] | None = None) -> int:
     for name, viz in (("with viz", True), ("without viz", False)):
         for s in runs[viz]:
             f = s["processes"]["fleet"]
-            limit = f["deliveries_per_step"] * per_msg_ms + compute_ms
+            on_path, routed = split_deliveries(s, direct)
+            limit = on_path * per_msg_direct_ms + routed * per_msg_ms + compute_ms
             print(f"  ratio {name:<12} CPU/step / (deliveries x ping-pong + compute) = "
-                  f"{f['cpu_clock_per_step_ms']:.2f} / {limit:.2f} = {f['cpu_clock_per_step_ms'] / limit:.2f}  (target <= 1.3)")
+                  f"{f['cpu_clock_per_step_ms']:.2f} / ({on_path:.1f} x {per_msg_direct_ms:.3f} + {routed:.1f} x "
+                  f"{per_msg_ms:.3f} + {compute_ms:.3f}) = {f['cpu_clock_per_step_ms'] / limit:.2f}  (target <= 1.3)")
     geo = math.exp(sum(math.log(r) for r in pair_ratios) / len(pair_ratios))
     best_without = max(s["realtime_factor"] for s in runs[False])
     print(f"  real-time factor with viz / without, per pair: {', '.join(f'{r:.2f}' for r in pair_ratios)}; "
@@ -149,6 +160,25 @@ def main(argv: list[str] | None = None) -> int:
                     c = chain[label]
                     print(f"      {label:<34} {c['p50']:6.2f} / {c['p90']:6.2f} / {c['p99']:6.2f}")
     return 0
+
+
+def split_deliveries(s: dict, direct: bool) -> tuple[float, float]:
+    """Deliveries per step (clock phase) on the direct data path and through the router.
+
+    On the direct path every delivery to a vessel, the leader and the plant
+    travels peer to peer, and so do the link emulator's except the plant's tick
+    (one per step); the viewer and the launcher hear everything through the
+    router. Without the direct path every delivery goes through the router.
+    """
+    procs, steps = s["processes"], max(s["steps"], 1)
+    total = s["processes"]["fleet"]["deliveries_per_step"]
+    if not direct:
+        return 0.0, total
+    on_path = sum((p.get("deliveries_clock") or 0) for n, p in procs.items()
+                  if n in ("plant", "leader") or n.startswith("vessel-"))
+    on_path += max((procs.get("link", {}).get("deliveries_clock") or 0) - steps, 0)
+    on_path /= steps
+    return on_path, max(total - on_path, 0.0)
 
 
 def sleep_loop_late_fraction(period_s: float, duration_s: float) -> float:

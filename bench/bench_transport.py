@@ -9,7 +9,7 @@ bounce a 48-byte message back and forth; each side receives through
 setting: CPU per delivered message (both ends and the router, over the
 measured round trips only) and the median round trip. ``--all`` also measures
 the alternatives of the defaults registry (receive mode, low-latency
-transport, QoS, batching, peer to peer without a router on the data path).
+transport, QoS, batching) and the direct data path (peer to peer, no router).
 
 :func:`measure` is what ``bench/bench_limit.py`` calls to put the fleet's
 figures next to the transport's in one run.
@@ -44,14 +44,11 @@ def role_main(role: str, router: str, n: int, warmup: int) -> None:
     """One end of the ping-pong (a child process)."""
     import zenoh
 
-    from usvfleet.fleet.transport import Inbox, client_config, publisher
+    from usvfleet.fleet.transport import Inbox, client_config, data_config, publisher
 
-    if router.startswith("peer:"):  # peer to peer: pong listens, ping connects to it, no router at all
-        config = client_config(router[len("peer:"):])
-        config.insert_json5("mode", '"peer"')
-        if role == "pong":
-            config.insert_json5("connect/endpoints", "[]")
-            config.insert_json5("listen/endpoints", json.dumps([router[len("peer:"):]]))
+    if router.startswith("peer:"):  # the fleet's direct data path: pong listens, ping connects to it, no router
+        endpoint = router[len("peer:"):]
+        config = data_config(listen=endpoint) if role == "pong" else data_config(connect=[endpoint])
     else:
         config = client_config(router)
     with zenoh.open(config) as session:
@@ -59,7 +56,6 @@ def role_main(role: str, router: str, n: int, warmup: int) -> None:
         mine, other = ("ping", "pong") if role == "ping" else ("pong", "ping")
         inbox.subscribe(f"bench/{mine}", "msg")
         pub = publisher(session, f"bench/{other}")
-        ready = session.liveliness().declare_token(f"bench/alive/{role}")
         if role == "pong":
             print("READY", flush=True)
             cpu0 = None
@@ -70,10 +66,8 @@ def role_main(role: str, router: str, n: int, warmup: int) -> None:
                 pub.put(PAYLOAD)
             print(json.dumps({"cpu_s": _self_cpu_s() - cpu0}), flush=True)
         else:
-            seen = session.liveliness().get("bench/alive/pong")
-            while not any(r.ok is not None for r in seen):
+            while not pub.matching_status.matching:  # pong's subscription is in (either path)
                 time.sleep(0.05)
-                seen = session.liveliness().get("bench/alive/pong")
             time.sleep(0.2)
             rtts = []
             for i in range(n + warmup):
@@ -87,7 +81,6 @@ def role_main(role: str, router: str, n: int, warmup: int) -> None:
             cpu = _self_cpu_s() - cpu0
             print("END", flush=True)
             print(json.dumps({"cpu_s": cpu, "rtt_median_s": statistics.median(rtts[warmup:])}), flush=True)
-        ready.undeclare()
 
 
 def measure(round_trips: int = 3000, warmup: int = 300, overrides: dict | None = None,
@@ -164,9 +157,8 @@ VARIANTS = {
     "low-latency off, qos on": {"fleet.zenoh_lowlatency": False, "fleet.zenoh_qos": True},
     "batching off": {"fleet.zenoh_batching": False},
 }
-#: not an option of the fleet: Zenoh 1.10 peers meshed through a router's gossip hung at start-up in
-#: 2 of 8 fleet runs (a session never saw another's liveliness, or a declaration blocked), see the
-#: README's Benchmarks section; measured here for the distance to the limit
+#: the fleet's direct data path (``fleet.data_path = "direct"``, the default): two peers linked
+#: straight to each other with the configuration of :func:`usvfleet.fleet.transport.data_config`
 PEER = "peer to peer"
 
 

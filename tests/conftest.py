@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import os
 import signal
 import subprocess
@@ -105,12 +106,18 @@ def kill_tree(proc: subprocess.Popen) -> None:
 RUN_TIMEOUT_S = 240  # bound of one fleet run of a test (s)
 
 
-def start_run(out: Path, *extra: str, duration: float = 10.0, scenario: str = "paper") -> subprocess.Popen:
-    """``usvfleet run`` of ``scenario`` into ``out`` as its own process group (CI set: no telemetry)."""
+def start_run(out: Path, *extra: str, duration: float = 10.0, scenario: str = "paper",
+              defaults: dict | None = None) -> subprocess.Popen:
+    """``usvfleet run`` of ``scenario`` into ``out`` as its own process group (CI set: no telemetry).
+
+    ``defaults`` are registry overrides for the run (``USVFLEET_DEFAULTS``).
+    """
     argv = [sys.executable, "-m", "usvfleet.cli", "run", "--scenario", scenario, "--duration", str(duration),
             "--out", str(out), "--no-figures", "--quiet", *extra]
-    return subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, start_new_session=True,
-                            env={**os.environ, "CI": "true"})
+    env = {**os.environ, "CI": "true"}
+    if defaults:
+        env["USVFLEET_DEFAULTS"] = json.dumps(defaults)
+    return subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, start_new_session=True, env=env)
 
 
 def finish(proc: subprocess.Popen, timeout_s: float = RUN_TIMEOUT_S) -> tuple[int, str, str]:

@@ -35,7 +35,7 @@ from usvfleet.fleet.access import (
     router_auth,
 )
 from usvfleet.fleet.router import open_router
-from usvfleet.fleet.transport import Keys, client_config
+from usvfleet.fleet.transport import Keys, client_config, data_config, free_loopback_port
 from usvfleet.inproc import simulate
 
 N = 5
@@ -113,9 +113,8 @@ def _open(endpoint: str, creds: Credentials | None, timeout_s: float = 10.0) -> 
     return zenoh.open(client_config(endpoint, credentials=creds, connect_timeout_s=timeout_s))
 
 
-def test_router_enforces_each_rule(guarded_router):
-    endpoint, folder = guarded_router
-    k = Keys(RUN)
+def _recorder():
+    """(samples seen, their lock, rec): ``rec(tag)`` is a callback noting (tag, key) of every sample."""
     got: list[tuple[str, str]] = []
     lock = threading.Lock()
 
@@ -125,6 +124,13 @@ def test_router_enforces_each_rule(guarded_router):
                 got.append((tag, str(s.key_expr)))
         return cb
 
+    return got, lock, rec
+
+
+def test_router_enforces_each_rule(guarded_router):
+    endpoint, folder = guarded_router
+    k = Keys(RUN)
+    got, lock, rec = _recorder()
     sessions = {n: _open(endpoint, participant_credentials(folder, n)) for n in ("plant", "link", "vessel-1",
                                                                                    "vessel-3")}
     # a second session of vessel 1 reads: a session hears its own puts locally, without the router
@@ -177,6 +183,72 @@ def test_unauthenticated_or_wrong_password_cannot_connect(guarded_router):
     _open(endpoint, good).close()  # the right credentials still connect
 
 
+def test_direct_data_path_listeners_enforce_each_rule(tmp_path):
+    """The plant's and the link emulator's data sessions (``fleet.data_path = "direct"``) enforce the ACL.
+
+    Real peer sessions on 127.0.0.1, configured as the fleet configures them: the listening side
+    authenticates every connecting vessel and applies the run's default-deny ACL itself.
+    """
+    folder = tmp_path / "access"
+    generate_access(folder, RUN, N)
+    k = Keys(RUN)
+    plant_ep, link_ep = (f"tcp/127.0.0.1:{free_loopback_port()}" for _ in range(2))
+    got, lock, rec = _recorder()
+    opened: list[zenoh.Session] = []
+
+    def peer(**kw) -> zenoh.Session:
+        opened.append(zenoh.open(data_config(**kw)))
+        return opened[-1]
+
+    try:
+        plant = peer(listen=plant_ep, credentials=participant_credentials(folder, "plant"), access=router_auth(folder))
+        link = peer(listen=link_ep, credentials=participant_credentials(folder, "link"), access=router_auth(folder))
+        subs = [plant.declare_subscriber(k.cmd_all, rec("plant")), link.declare_subscriber(k.radio_tx_all, rec("link"))]
+        served = plant.declare_queryable(k._k("sense", "*"), lambda q: q.reply(q.key_expr, b"m"), complete=True)
+        steps = {i: link.declare_publisher(k.step(i)) for i in (1, 3)}
+        v1 = peer(connect=[plant_ep, link_ep], credentials=participant_credentials(folder, "vessel-1"))
+        v3 = peer(connect=[plant_ep, link_ep], credentials=participant_credentials(folder, "vessel-3"))
+        # a second session of vessel 1 reads (a session hears its own puts locally, without any listener)
+        v1r = peer(connect=[plant_ep, link_ep], credentials=participant_credentials(folder, "vessel-1"))
+        subs += [v3.declare_subscriber(k.step(3), rec("v3")),
+                 v1r.declare_subscriber(k.step(3), rec("v1-other")),  # another vessel's step: refused
+                 v1r.declare_subscriber(k.truth(), rec("v1-truth"))]
+        # no credentials, and a wrong password: the listener never admits them
+        outsiders = [peer(connect=[plant_ep, link_ep]),
+                     peer(connect=[plant_ep, link_ep], credentials=Credentials(RUN, "vessel-1", "wrong"))]
+        own = [v1.declare_publisher(key) for key in (k.cmd(1), k.radio_tx(1))]
+        deadline = time.monotonic() + 10
+        while not (all(p.matching_status.matching for p in own) and steps[3].matching_status.matching):
+            assert time.monotonic() < deadline, "the vessels did not reach the listeners"
+            time.sleep(0.02)
+        time.sleep(0.3)
+        assert not steps[1].matching_status.matching  # vessel 1's subscription to step 3 is not step 1's
+        for p in own:
+            p.put(b"own")  # allowed
+        v1.put(k.cmd(3), b"command for 3")  # refused
+        v1.put(k.radio_tx(3), b"as vessel 3")  # refused
+        v1.put(k.step(3), b"bypass the link")  # refused (and a listener never forwards between its peers)
+        plant.put(k.truth("tick"), b"truth")
+        steps[3].put(b"step message of 3")
+        for o in outsiders:
+            o.put(k.cmd(1), b"intruder")
+            o.put(k.radio_tx(1), b"intruder")
+        time.sleep(0.5)
+        own_sense = [r.ok.payload.to_bytes() for r in v1.get(k.sense(1), timeout=3.0) if r.ok is not None]
+        other_sense = [r.ok for r in v1.get(k.sense(3), timeout=1.0) if r.ok is not None]
+        with lock:
+            seen = sorted(got)
+        assert seen == sorted([("plant", k.cmd(1)), ("link", k.radio_tx(1)), ("v3", k.step(3))]), seen
+        assert own_sense == [b"m"] and other_sense == []
+        assert all(not list(o.info.peers_zid()) for o in outsiders)
+        for sub in subs:
+            sub.undeclare()
+        served.undeclare()
+    finally:
+        for session in reversed(opened):
+            session.close()
+
+
 # --------------------------------------------------------------------------- a running fleet, attacked
 
 
@@ -190,6 +262,33 @@ def _fuzz_keys(k: Keys) -> list[str]:
     return out
 
 
+def _attack_data_path(out: Path, run: dict, keys: Keys, fuzz_keys: list[str], sent: list[int],
+                      truth_seen: list[str]) -> None:
+    """Forge and fuzz on the plant's and the link emulator's data endpoints (run in a thread)."""
+    eps = [run["data_endpoints"]["plant"], run["data_endpoints"]["link"]]
+    rng = random.Random(15)
+    with zenoh.open(data_config(connect=eps)) as outsider, \
+            zenoh.open(data_config(connect=eps, credentials=participant_credentials(out / "access", "net"))) as fuzzer, \
+            zenoh.open(data_config(connect=eps, credentials=participant_credentials(out / "access", "vessel-2"))) as v2:
+        deadline = time.monotonic() + 30
+        while len(list(fuzzer.info.peers_zid())) < 2 or len(list(v2.info.peers_zid())) < 2:
+            assert time.monotonic() < deadline, "the data endpoints did not admit valid credentials"
+            time.sleep(0.02)
+        sub = v2.declare_subscriber(keys.truth(), lambda s: truth_seen.append(str(s.key_expr)))
+        for _ in range(200):  # vessel 2 forges another vessel's radio, command and step message
+            v2.put(keys.radio_tx(3), bytes([0x12, 0x34]), attachment=(0).to_bytes(8, "little"))
+            v2.put(keys.cmd(3), bytes(28))
+            v2.put(keys.step(4), b"\xff" * 48)
+        n = 0
+        for i in range(20_000):
+            payload = rng.randbytes(rng.randint(0, 64))
+            (fuzzer if i % 2 else outsider).put(fuzz_keys[i % len(fuzz_keys)], payload)
+            n += 1
+        sub.undeclare()
+        assert not list(outsider.info.peers_zid())  # never admitted
+    sent.append(n)
+
+
 def test_attacked_and_fuzzed_fleet_equals_the_unattacked_run(tmp_path):
     """>= 100,000 random payloads of 0-64 bytes on every key, plus forgeries, from sessions not admitted to them."""
     out = tmp_path / "attacked"
@@ -199,6 +298,7 @@ def test_attacked_and_fuzzed_fleet_equals_the_unattacked_run(tmp_path):
     proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, start_new_session=True,
                             env={**os.environ, "CI": "true"})
     sent = 0
+    data_sent: list[int] = []
     truth_seen: list[str] = []
     try:
         deadline = time.monotonic() + 90
@@ -224,6 +324,10 @@ def test_attacked_and_fuzzed_fleet_equals_the_unattacked_run(tmp_path):
             _open(run["router"], None, timeout_s=1.0).close()
         rng = random.Random(14)
         fuzz_keys = _fuzz_keys(keys)
+        # the direct data path: the plant's and the link emulator's own listeners, attacked the same way
+        data_attack = threading.Thread(target=_attack_data_path, args=(out, run, keys, fuzz_keys, data_sent,
+                                                                      truth_seen), daemon=True)
+        data_attack.start()
         # the "net" user is admitted to the router, but only to query the link control
         with _open(run["router"], participant_credentials(out / "access", "net")) as fuzzer, \
                 _open(run["router"], participant_credentials(out / "access", "vessel-2")) as v2:
@@ -243,6 +347,8 @@ def test_attacked_and_fuzzed_fleet_equals_the_unattacked_run(tmp_path):
                 sent += 1
             fuzz_done_during_run = proc.poll() is None and clock_started_before_fuzz_end
             sub.undeclare()
+        data_attack.join(60)
+        assert not data_attack.is_alive(), "the attack on the data path did not end"
         _, err = proc.communicate(timeout=240)
         code = proc.returncode
     finally:
@@ -250,6 +356,7 @@ def test_attacked_and_fuzzed_fleet_equals_the_unattacked_run(tmp_path):
             kill_tree(proc)
     err = err.decode()
     assert sent >= 100_000
+    assert data_sent and data_sent[0] >= 20_000, data_sent
     assert code == 0, err[-3000:]
     assert truth_seen == []
     summary = json.loads((out / "summary.json").read_text())

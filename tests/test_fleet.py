@@ -25,7 +25,7 @@ from usvfleet.fleet.access import participant_credentials
 from usvfleet.fleet.router import wait_ready_file
 from usvfleet.fleet.supervisor import ProcessGroup
 from usvfleet.fleet.trace import STAGES, chain_latency
-from usvfleet.fleet.transport import Keys, client_config
+from usvfleet.fleet.transport import Keys, client_config, data_config
 from usvfleet.fleet.wire import CMD
 from usvfleet.inproc import simulate
 
@@ -54,11 +54,15 @@ def wait_for(pred, timeout_s: float, what: str) -> None:
 
 @pytest.fixture(scope="module")
 def lockstep_runs(tmp_path_factory) -> tuple[Path, Path]:
-    """Two lockstep fleet runs of the paper scenario with one seed (10 s simulated)."""
+    """Two lockstep fleet runs of the paper scenario with one seed (10 s simulated).
+
+    The first takes the default, direct data path; the second sends every message through the router
+    (``fleet.data_path = "router"``): the two must be identical.
+    """
     outs = []
-    for n in range(2):
+    for n, data_path in enumerate(("direct", "router")):
         out = tmp_path_factory.mktemp(f"fleet{n}")
-        proc = start_run(out)
+        proc = start_run(out, defaults={"fleet.data_path": data_path})
         code, _, err = finish(proc)
         assert code == 0, err[-3000:]
         assert_no_leftovers(proc.pid)
@@ -92,6 +96,8 @@ def test_fleet_equals_inprocess(lockstep_runs, tmp_path):
 
 
 def test_two_lockstep_runs_identical(lockstep_runs):
+    """Same scenario and seed, direct data path and through the router: identical runs."""
+    assert [json.loads((d / "run.json").read_text())["data_path"] for d in lockstep_runs] == ["direct", "router"]
     a, b = (json.loads((d / "summary.json").read_text()) for d in lockstep_runs)
     volatile = {"wall_s", "plant_wall_s", "realtime_factor", "processes", "timeline_s"}  # wall-clock figures
     assert {k: v for k, v in a.items() if k not in volatile} == {k: v for k, v in b.items() if k not in volatile}
@@ -193,26 +199,40 @@ def test_invalid_scenario_exits_2_before_any_process(tmp_path):
     assert not out.exists()
 
 
-def test_malformed_radio_payload_is_counted_and_dropped(tmp_path):
+@pytest.mark.parametrize("data_path", ["router", "direct"])
+def test_malformed_radio_payload_is_counted_and_dropped(tmp_path, data_path):
+    """A faulty participant's garbage is counted and dropped, on either data path.
+
+    Through the router a faulty link emulator's step messages reach the vessels; on the direct path
+    a vessel hears only the real link emulator's session, so only the faulty vessel's commands (sent
+    to the plant's data endpoint with that vessel's credentials) are tried there.
+    """
     out = tmp_path / "malformed"
-    proc = start_run(out, duration=20.0)
+    proc = start_run(out, duration=20.0, defaults={"fleet.data_path": data_path})
     try:
         wait_for(lambda: (out / "run.json").exists(), 60, "run.json")
         run = json.loads((out / "run.json").read_text())
+        assert run["data_path"] == data_path
         keys = Keys(run["run_id"])
         wait_for(lambda: clock_started(out), 90, "clock start")
         # a faulty participant (it holds the credentials the ACL admits on those keys)
         access = out / "access"
-        with zenoh.open(client_config(run["router"], credentials=participant_credentials(access, "link"))) as s:
-            time.sleep(1.0)
-            for _ in range(5):  # truncated step messages: rejected before decoding
-                s.put(keys.step(1), b"\xff\xff\xff")
-            s.put(keys.step(2), b"short")  # malformed step message
-            time.sleep(0.5)
-        with zenoh.open(client_config(run["router"], credentials=participant_credentials(access, "vessel-3"))) as s:
-            time.sleep(1.0)  # a faulty vessel's commands: not finite / announcing more than one transmission
-            s.put(keys.cmd(3), CMD.pack(10**9, float("nan"), 0.0, 0))
-            s.put(keys.cmd(3), CMD.pack(10**9 + 1, 0.0, 0.0, 7))
+        if data_path == "router":
+            with zenoh.open(client_config(run["router"], credentials=participant_credentials(access, "link"))) as s:
+                time.sleep(1.0)
+                for _ in range(5):  # truncated step messages: rejected before decoding
+                    s.put(keys.step(1), b"\xff\xff\xff")
+                s.put(keys.step(2), b"short")  # malformed step message
+                time.sleep(0.5)
+        vessel3 = participant_credentials(access, "vessel-3")
+        config = (client_config(run["router"], credentials=vessel3) if data_path == "router"
+                  else data_config(connect=[run["data_endpoints"]["plant"]], credentials=vessel3))
+        with zenoh.open(config) as s:
+            pub = s.declare_publisher(keys.cmd(3))
+            wait_for(lambda: pub.matching_status.matching, 10, "the plant's command subscription")
+            # a faulty vessel's commands: not finite / announcing more than one transmission
+            pub.put(CMD.pack(10**9, float("nan"), 0.0, 0))
+            pub.put(CMD.pack(10**9 + 1, 0.0, 0.0, 7))
             time.sleep(0.5)
         code, _, err = finish(proc)
     finally:
@@ -221,8 +241,9 @@ def test_malformed_radio_payload_is_counted_and_dropped(tmp_path):
     assert code == 0, err[-2000:]
     assert_no_leftovers(proc.pid)
     summary = json.loads((out / "summary.json").read_text())
-    assert summary["1"]["malformed_rx"] >= 5
-    assert summary["2"]["malformed_rx"] >= 1
+    if data_path == "router":
+        assert summary["1"]["malformed_rx"] >= 5
+        assert summary["2"]["malformed_rx"] >= 1
     assert json.loads((out / "plant.json").read_text())["malformed_rx"] == 2
     assert summary["status"] == "completed"
 
@@ -474,3 +495,12 @@ def test_frozen_vessel_is_reported_lost(tmp_path):
     assert "vessel-2" in err and "lost" in err
     assert_no_leftovers(proc.pid)
     assert json.loads((out / "summary.json").read_text())["status"] == "failed"
+
+
+def test_vessels_run_under_batch_scheduling():
+    """fleet.vessels_batch_sched: a vessel process lowers itself to SCHED_BATCH (no privilege needed)."""
+    code = ("import os; from usvfleet.fleet.nodes.vessel import batch_scheduling; "
+            "print(batch_scheduling(), os.sched_getscheduler(0) == os.SCHED_BATCH)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.split() == ["True", "True"]

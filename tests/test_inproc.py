@@ -153,3 +153,25 @@ def test_change_code_on_an_ideal_link_runs_the_index_code_run_with_fewer_bits(st
         assert sb["change_desyncs_rx"] == 0 and sb["change_ignored_rx"] == 0
         assert sb["change_full_sent"] >= 10.0 / 3.0  # the resynchronisation: a full pair at least every 3 s
     assert b.summary["leader"]["bits_sent"] == totals[0]["info_bits"] < a.summary["leader"]["bits_sent"]
+
+
+def test_row_checkpoint_round_trips_and_ignores_a_torn_record(tmp_path):
+    """timeseries.rows (the fleet plant's checkpoint): appended in pieces, read back exactly, a cut record dropped."""
+    rng = np.random.default_rng(3)
+    rec = RunRecorder(3, 20, rng.normal(size=(3, 2)), [(1, 2), (2, 3)])
+    for k in range(12):
+        rec.record(k, 0.01 * k, rng.normal(size=(3, 2)), rng.normal(size=3), tuple(rng.normal(size=2)),
+                   rng.normal(size=(3, 2)))
+        if k in (0, 4, 5, 11):
+            rec.append_rows(tmp_path)
+    path = tmp_path / "timeseries.rows"
+    with open(path, "ab") as f:
+        f.write(b"\x01" * 40)  # a record cut short by a kill
+    back = RunRecorder.load_rows(path)
+    assert back.rows == 12 and back.edges == [(1, 2), (2, 3)]
+    for name in ("t", "positions", "headings", "leader", "commands"):
+        assert np.array_equal(getattr(back, name)[:12], getattr(rec, name)[:12]), name
+    assert np.array_equal(back.offsets, rec.offsets)
+    path.write_bytes(b"not a checkpoint")
+    with pytest.raises(ValueError):
+        RunRecorder.load_rows(path)

@@ -164,6 +164,18 @@ DEFAULTS: dict[str, Any] = {
     # how the launcher starts the fleet's processes: "fork" (from one spawner that imported numpy, scipy,
     # zenoh and pydantic once) or "exec" (a new interpreter per process, every import paid again)
     "fleet.spawn": "fork",
+    # the path of the per-step messages (step, command, radio transmissions, sensing) of a run on one
+    # host: "direct" (each vessel's data session is a Zenoh peer connected straight to the plant's and
+    # the link emulator's, which authenticate it and enforce the run's ACL themselves) or "router"
+    # (through the run's router, like everything else). Direct skips the router's hop, which costs
+    # about 40 % of the CPU of a delivery (bench/bench_transport.py --all); runs across hosts (--only,
+    # --router) always use the router
+    "fleet.data_path": "direct",
+    # vessels and the leader run under SCHED_BATCH (Linux; no privilege needed): a vessel woken by its step
+    # message does not preempt the plant, the router or the link emulator in the middle of the step's
+    # fan-out, and the vessels of a step run one after the other instead of interrupting each other
+    # (20 vessels paced at dt 10 ms: late steps 1.7-2.5 % instead of 1.7-9.2 %, bench/bench_limit.py --paced)
+    "fleet.vessels_batch_sched": True,
     # capacity (samples) of a process's FIFO channel; a full channel makes Zenoh wait, never drop
     "fleet.fifo_capacity": 4096,
     # every fleet process notes the wall time of its part of each step (tick, fan-out, step in, command out)
@@ -220,6 +232,7 @@ CHOICES: dict[str, tuple[str, ...]] = {
     "communication.change_unsynced": ("ignore", "apply"),
     "fleet.receive": ("fifo", "direct", "thread"),
     "fleet.spawn": ("fork", "exec"),
+    "fleet.data_path": ("direct", "router"),
     "viz.live_stream": ("decimated", "full"),
     "communication.lt_change_full": ("evidence", "request"),
 }

@@ -26,6 +26,7 @@ import sys
 import threading
 import time
 import uuid
+import zipfile
 from pathlib import Path
 from typing import Any
 
@@ -50,7 +51,7 @@ from usvfleet.fleet.transport import (
     validate_endpoint,
 )
 from usvfleet.fleet.wire import TRIGGER, sender_of
-from usvfleet.output.record import RunRecorder, process_figures, write_summary
+from usvfleet.output.record import ROWS_FILE, RunRecorder, process_figures, write_summary
 from usvfleet.output.rundir import RunDirError, prepare_run_dir
 
 #: Processes of the run whose CPU the launcher reads from /proc (they report nothing themselves).
@@ -376,6 +377,30 @@ def fetch_scenario(router: str, run_id: str, *, allow_remote: bool, timeout_s: f
             time.sleep(0.2)
 
 
+def _data_path_args(own_router: bool, access: Path | None) -> dict[str, Any]:
+    """Extra arguments of the processes for the direct data path (``fleet.data_path``), or ``{}``.
+
+    Only a run whose processes all run here (the launcher starts its own
+    router) goes direct: the plant and the link emulator listen on a free
+    loopback port each and enforce the run's ACL from the access folder;
+    vessels and the leader connect to both. A run across hosts keeps its data
+    on the routers.
+    """
+    if not own_router or access is None or D.get("fleet.data_path") != "direct":
+        return {}
+    from usvfleet.fleet.transport import free_loopback_port
+
+    plant_port = free_loopback_port()
+    link_port = free_loopback_port()
+    while link_port == plant_port:
+        link_port = free_loopback_port()
+    plant_ep, link_ep = f"tcp/127.0.0.1:{plant_port}", f"tcp/127.0.0.1:{link_port}"
+    return {"plant": ["--data-listen", plant_ep, "--access", str(access)],
+            "link": ["--data-listen", link_ep, "--access", str(access)],
+            "vessel": ["--data-connect", plant_ep, "--data-connect", link_ep],
+            "endpoints": {"plant": plant_ep, "link": link_ep}}
+
+
 def parse_roles(only: str | None, n: int) -> set[str]:
     """Process names to start from ``--only`` (``vessels`` expands to every vessel)."""
     every = {"plant", "link", "leader", "viz"} | {f"vessel-{i}" for i in range(1, n + 1)}
@@ -489,12 +514,15 @@ def launch(sc: S.Scenario, out: Path, *, clock: str = "lockstep", speed: float =
                 raise _RunFailed(f"router did not start: {failure.describe() if failure else err}") from None
         else:
             endpoint = router
-        write_summary(out / "run.json", {"run_id": run_id, "router": endpoint, "launcher_pid": os.getpid(),
-                                         "access": str(Path(access).resolve()) if access is not None else None,
-                                         "clock": clock, "speed": speed, "vessels": fp.n})
         common = ["--run-dir", str(out), "--router", endpoint, "--run-id", run_id, "--clock", clock, "--speed", str(speed)]
         if allow_remote:
             common.append("--allow-remote")
+        data_path = _data_path_args(router is None, access)
+        write_summary(out / "run.json", {"run_id": run_id, "router": endpoint, "launcher_pid": os.getpid(),
+                                         "access": str(Path(access).resolve()) if access is not None else None,
+                                         "clock": clock, "speed": speed, "vessels": fp.n,
+                                         "data_path": "direct" if data_path else "router",
+                                         **({"data_endpoints": data_path["endpoints"]} if data_path else {})})
         launcher_creds = participant_credentials(access, "launcher") if access is not None else None
         with open_session(client_config(endpoint, allow_remote=allow_remote, credentials=launcher_creds)) as session:
             collector = Collector(session, keys, group, fp.n)
@@ -503,12 +531,14 @@ def launch(sc: S.Scenario, out: Path, *, clock: str = "lockstep", speed: float =
                 session.declare_queryable(keys.scenario, lambda q: q.reply(keys.scenario, scenario_toml.encode()))
             viz = _start_viz(spawn, py, common, viewer_args, out, sc) if "viz" in roles else None
             if "link" in roles:
-                spawn("link", [py, "-m", "usvfleet.fleet.nodes.link", *common])
+                spawn("link", [py, "-m", "usvfleet.fleet.nodes.link", *common, *data_path.get("link", [])])
             if "leader" in roles:
-                spawn("leader", [py, "-m", "usvfleet.fleet.nodes.vessel", "--leader", *common])
+                spawn("leader", [py, "-m", "usvfleet.fleet.nodes.vessel", "--leader", *common,
+                                 *data_path.get("vessel", [])])
             for i in range(1, fp.n + 1):
                 if f"vessel-{i}" in roles:
-                    spawn(f"vessel-{i}", [py, "-m", "usvfleet.fleet.nodes.vessel", "--vessel", str(i), *common])
+                    spawn(f"vessel-{i}", [py, "-m", "usvfleet.fleet.nodes.vessel", "--vessel", str(i), *common,
+                                          *data_path.get("vessel", [])])
             if "plant" not in roles:  # another host runs the plant: wait for our processes to finish
                 with LivenessWatcher(session, keys.alive_prefix) as alive:
                     plant_watch = _RemotePlantWatch(session, alive, endpoint)
@@ -519,7 +549,8 @@ def launch(sc: S.Scenario, out: Path, *, clock: str = "lockstep", speed: float =
                 collector.close()
                 return {"code": {"completed": 0, "interrupted": EXIT_INTERRUPTED}.get(status, EXIT_FAILED),
                         "summary": None, "error": error}
-            spawn("plant", [py, "-m", "usvfleet.fleet.nodes.plant", *common, *(["--also-wait", viz] if viz else [])])
+            spawn("plant", [py, "-m", "usvfleet.fleet.nodes.plant", *common, *data_path.get("plant", []),
+                            *(["--also-wait", viz] if viz else [])])
             milestone("all_started")
             bar = _Progress(collector, sc, wall0, progress)
             with LivenessWatcher(session, keys.alive_prefix) as alive:
@@ -852,12 +883,28 @@ def _wait_exit(group: ProcessGroup, names: list[str], timeout_s: float) -> None:
         group.wait(0.05)
 
 
+def _recorded_rows(out: Path) -> RunRecorder | None:
+    """What the plant recorded: its ``timeseries.npz`` (a plant that finished), else its checkpoint, else None."""
+    ts = out / "timeseries.npz"
+    if ts.exists():
+        try:
+            return RunRecorder.load(ts)
+        except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile):
+            pass  # cut off while the plant wrote it: the checkpoint has the rows
+    rows = out / ROWS_FILE
+    if rows.exists():
+        try:
+            return RunRecorder.load_rows(rows)
+        except (OSError, ValueError):
+            return None
+    return None
+
+
 def build_summary(sc: S.Scenario, out: Path, collector: Collector | None, status: str, error: str, wall_s: float,
                   clock: str, speed: float) -> dict[str, Any] | None:
     """The shared summary schema from the plant's time series and the processes' final figures."""
     fp = S.resolve(sc)
     finals = dict(collector.finals) if collector is not None else {}
-    ts = out / "timeseries.npz"
     plant_info: dict[str, Any] = {}
     if (out / "plant.json").exists():
         plant_info = json.loads((out / "plant.json").read_text())
@@ -865,10 +912,10 @@ def build_summary(sc: S.Scenario, out: Path, collector: Collector | None, status
     if error:
         header["error"] = error
     malformed = collector.malformed if collector is not None else 0
-    if not ts.exists():
+    rec = _recorded_rows(out)
+    if rec is None:
         return {**header, "duration_s": 0.0, "dt_s": sc.dt_s, "seed": sc.seed, "wall_s": wall_s, "clock": clock,
                 "malformed_stats": malformed}
-    rec = RunRecorder.load(ts)
     for i in range(1, fp.n + 1):
         f = finals.get(f"vessel-{i}")
         if f is not None:
@@ -877,6 +924,7 @@ def build_summary(sc: S.Scenario, out: Path, collector: Collector | None, status
             with collector.lock:
                 rec.trigger_times[i] = sorted(collector.trigger_times.get(i, []))
     rec.save_timeseries(out)  # with the trigger instants the vessels reported
+    (out / ROWS_FILE).unlink(missing_ok=True)
     steps = max(rec.rows - 1, 0)
     summary = rec.summary(
         **header, clock=clock, speed=speed if clock == "paced" else None, duration_s=steps * sc.dt_s, dt_s=sc.dt_s,

@@ -29,10 +29,10 @@ import zenoh
 from usvfleet.config import defaults as D
 from usvfleet.config import scenario as S
 from usvfleet.errors import EXIT_INVALID, InvalidInputError
-from usvfleet.fleet.access import credentials_from_env
+from usvfleet.fleet.access import credentials_from_env, router_auth
 from usvfleet.fleet.supervisor import watch_parent
 from usvfleet.fleet.trace import StepTrace
-from usvfleet.fleet.transport import Inbox, Keys, client_config, publisher
+from usvfleet.fleet.transport import Inbox, Keys, client_config, data_config, publisher, wait_matching
 
 
 def add_process_args(ap: argparse.ArgumentParser) -> None:
@@ -42,6 +42,11 @@ def add_process_args(ap: argparse.ArgumentParser) -> None:
     ap.add_argument("--clock", choices=["lockstep", "paced"], default="lockstep")
     ap.add_argument("--speed", type=float, default=1.0)
     ap.add_argument("--allow-remote", action="store_true")
+    # the direct data path (fleet.data_path): the plant and the link emulator listen on one loopback
+    # endpoint each (and enforce the run's ACL from --access); vessels and the leader connect to both
+    ap.add_argument("--data-listen", default=None, help="endpoint of this process's data-path session")
+    ap.add_argument("--data-connect", action="append", default=[], help="data-path endpoint to connect to")
+    ap.add_argument("--access", type=Path, default=None, help="access folder (the listening side's ACL)")
 
 
 @dataclass
@@ -63,6 +68,13 @@ class FleetProcess:
     The process marks its clock phase (:meth:`mark_clock`), so that its final
     figures split CPU time and deliveries between the clock phase and
     start-up/shutdown.
+
+    With ``--data-listen`` or ``--data-connect`` (``fleet.data_path = "direct"``)
+    the process opens a second session, :attr:`data`, a Zenoh peer on the
+    direct data path; :meth:`subscribe`, :meth:`subscribe_callback` and
+    :meth:`publisher` put the data-path keys (:meth:`Keys.on_data_path`) on it
+    and everything else on the router's session. Without them :attr:`data` is
+    the router's session.
     """
 
     def __init__(self, name: str, args: argparse.Namespace, subscriptions: int = 1,
@@ -85,8 +97,18 @@ class FleetProcess:
         self._clock: dict[str, tuple[float, int]] = {}
         self.trace = StepTrace(name)  # fleet.trace_steps: wall time of this process's part of each step
         # credentials come from the file named in the environment, never from the command line
+        credentials = credentials_from_env()
         self.session = zenoh.open(client_config(args.router, allow_remote=args.allow_remote,
-                                                credentials=credentials_from_env()))
+                                                credentials=credentials))
+        self.data = self.session
+        if args.data_listen or args.data_connect:
+            try:
+                self.data = zenoh.open(data_config(
+                    listen=args.data_listen, connect=args.data_connect, credentials=credentials,
+                    access=router_auth(args.access) if args.data_listen and args.access is not None else None))
+            except BaseException:
+                self.session.close()
+                raise
         self.inbox = Inbox(self.session, receive, expected_subscriptions=subscriptions)
         for sig in (signal.SIGTERM, signal.SIGINT):
             signal.signal(sig, self._on_signal)
@@ -96,9 +118,36 @@ class FleetProcess:
         self.stop.set()
         self.inbox.wake_from_signal()
 
+    def session_for(self, key: str) -> zenoh.Session:
+        """The session that carries ``key``: :attr:`data` for the data path, the router's otherwise."""
+        return self.data if self.keys.on_data_path(key) else self.session
+
+    @property
+    def direct(self) -> bool:
+        """Whether this process has its own session on the direct data path."""
+        return self.data is not self.session
+
+    def wait_data_path(self, endpoints: list[Any]) -> bool:
+        """Wait (up to ``fleet.start_timeout_s``) until the data path reaches every publisher's subscriber.
+
+        Immediate on the router path; on the direct path the peers connect in the
+        background, and this process must not announce itself before its
+        commands and transmissions have somewhere to go. False (after one line
+        on stdout, unless stopped by a signal) when they never do.
+        """
+        if not self.direct:
+            return True
+        timeout_s = D.get("fleet.start_timeout_s")
+        if wait_matching(endpoints, timeout_s, self.stop):
+            return True
+        if not self.stop.is_set():
+            print(f"{self.name}: the plant or the link emulator cannot be reached on the data path "
+                  f"({', '.join(self.args.data_connect)}) after {timeout_s:g} s", flush=True)
+        return False
+
     def subscribe(self, key: str, kind: str) -> None:
         """Subscribe ``key``; samples come out of the inbox tagged ``kind``."""
-        self._subs.append(self.inbox.subscribe(key, kind))
+        self._subs.append(self.inbox.subscribe(key, kind, self.session_for(key)))
         self.declared_keys.append(key)
 
     def subscribe_callback(self, key: str, callback: Any) -> None:
@@ -106,7 +155,7 @@ class FleetProcess:
 
         Its samples are not counted as deliveries: the callback counts them (``other_deliveries``).
         """
-        self._subs.append(self.session.declare_subscriber(key, zenoh.handlers.Callback(callback, indirect=False)))
+        self._subs.append(self.session_for(key).declare_subscriber(key, zenoh.handlers.Callback(callback, indirect=False)))
         self.declared_keys.append(key)
 
     def deliveries(self) -> int:
@@ -128,7 +177,7 @@ class FleetProcess:
         return {"cpu_s": total, "cpu_clock_s": stop[0] - start[0], "deliveries_clock": stop[1] - start[1]}
 
     def publisher(self, key: str) -> zenoh.Publisher:
-        pub = publisher(self.session, key)
+        pub = publisher(self.session_for(key), key)
         self._subs.append(pub)
         return pub
 
@@ -156,6 +205,8 @@ class FleetProcess:
                 self._token.undeclare()
             except Exception:  # noqa: BLE001
                 pass
+        if self.direct:
+            self.data.close()
         self.session.close()
 
 

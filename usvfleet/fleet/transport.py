@@ -60,6 +60,7 @@ __all__ = [
     "LivenessWatcher",
     "MalformedMessage",
     "client_config",
+    "data_config",
     "endpoint_host_port",
     "free_loopback_port",
     "is_loopback_endpoint",
@@ -70,6 +71,7 @@ __all__ = [
     "router_config",
     "unpack_f64",
     "validate_endpoint",
+    "wait_matching",
 ]
 
 #: Lease of every link, in milliseconds: a frozen peer is declared dead after it.
@@ -304,6 +306,87 @@ def client_config(
         _insert(config, "transport/auth/usrpwd/password", credentials.password)
     _common(config, _lease_ms(allow_remote) if lease_ms is None else lease_ms)
     return config
+
+
+def data_config(
+    *,
+    listen: str | None = None,
+    connect: Sequence[str] = (),
+    credentials: Any = None,
+    access: dict[str, Any] | None = None,
+    lease_ms: int | None = None,
+) -> zenoh.Config:
+    """Build the configuration of a peer session on a run's direct data path (``fleet.data_path``).
+
+    The plant and the link emulator each listen on one loopback endpoint; every
+    vessel (and the leader) connects straight to both, so that its step
+    message, command, transmissions and sensing skip the router's hop. The
+    listening side authenticates the connecting one (``transport/auth/usrpwd``)
+    and enforces the run's default-deny ACL itself: the same table the router
+    enforces (:meth:`Keys.permissions`), so a vessel can do on this path no more
+    than through the router.
+
+    Parameters
+    ----------
+    listen : str, optional
+        Loopback endpoint to listen on (plant, link emulator).
+    connect : sequence of str
+        Loopback endpoints to connect to (vessels, leader); one that is not up
+        yet is retried in the background, so ``zenoh.open`` returns at once:
+        wait for the publishers' matching status before relying on the path.
+    credentials : usvfleet.fleet.access.Credentials, optional
+        The connecting participant's user name and password.
+    access : dict, optional
+        The listening side's entries from :func:`usvfleet.fleet.access.router_auth`.
+    lease_ms : int, optional
+        Link lease in milliseconds; default ``fleet.lease_ms``.
+
+    Returns
+    -------
+    zenoh.Config
+        Peer mode, the given endpoints only, multicast and gossip scouting off
+        (the peers never learn of each other: a vessel's session links it to
+        the plant and the link emulator, never to another vessel).
+
+    Raises
+    ------
+    EndpointError
+        If an endpoint is malformed or not on loopback.
+    """
+    config = zenoh.Config()
+    _insert(config, "mode", "peer")
+    _insert(config, "listen/endpoints", [validate_endpoint(listen)] if listen else [])
+    _insert(config, "listen/exit_on_failure", True)
+    _insert(config, "connect/endpoints", [validate_endpoint(e) for e in connect])
+    _insert(config, "connect/timeout_ms", -1)
+    _insert(config, "connect/exit_on_failure", False)
+    _insert(config, "connect/retry", {"period_init_ms": _RETRY_PERIOD_INIT_MS, "period_max_ms": _RETRY_PERIOD_MAX_MS,
+                                      "period_increase_factor": 2})
+    if credentials is not None:
+        _insert(config, "transport/auth/usrpwd/user", credentials.user)
+        _insert(config, "transport/auth/usrpwd/password", credentials.password)
+    for key, value in (access or {}).items():
+        _insert(config, key, value)
+    _common(config, _lease_ms(False) if lease_ms is None else lease_ms)
+    return config
+
+
+def wait_matching(endpoints: Iterable[Any], timeout_s: float, stop: threading.Event | None = None,
+                  poll_s: float = 0.005) -> bool:
+    """Wait until every publisher or querier in ``endpoints`` has a matching subscriber or queryable.
+
+    Returns False after ``timeout_s`` seconds (or when ``stop`` is set) with one still unmatched.
+    """
+    pending = list(endpoints)
+    deadline = time.monotonic() + timeout_s
+    while pending:
+        pending = [e for e in pending if not e.matching_status.matching]
+        if not pending:
+            break
+        if time.monotonic() >= deadline or (stop is not None and stop.is_set()):
+            return False
+        time.sleep(poll_s)
+    return True
 
 
 def router_config(
@@ -556,6 +639,15 @@ class Keys:
     def cmd_all(self) -> str:
         """Every participant's command (the plant subscribes to it)."""
         return self._k("cmd", "*")
+
+    #: Families of keys that make up the per-step data path (``fleet.data_path``): step messages,
+    #: commands, radio transmissions and sensing. Everything else (truth for the link emulator and the
+    #: viewer, statistics, liveliness, control) always goes through the router.
+    DATA_PATH = ("step", "cmd", "radio/tx", "sense")
+
+    def on_data_path(self, key: str) -> bool:
+        """Whether ``key`` (one of this run's keys, possibly with a trailing wildcard) is on the data path."""
+        return any(key.startswith(f"{self.root}/{family}/") for family in self.DATA_PATH)
 
     # -- radio (only through the link emulator)
     def radio_tx(self, i: int) -> str:
@@ -925,12 +1017,13 @@ class Inbox:
         self.received = 0
         self._waiting = False
 
-    def subscribe(self, key: str, kind: str) -> Any:
-        """Subscribe ``key``; its samples come out of :meth:`get` tagged ``kind``."""
+    def subscribe(self, key: str, kind: str, session: zenoh.Session | None = None) -> Any:
+        """Subscribe ``key`` (on ``session``, default the inbox's); its samples come out of :meth:`get` tagged ``kind``."""
+        session = session or self.session
         if self.mode == "fifo":
             if self._channel is not None:
                 raise RuntimeError("a 'fifo' inbox holds exactly one subscription")
-            sub = self.session.declare_subscriber(key, zenoh.handlers.FifoChannel(D.get("fleet.fifo_capacity")))
+            sub = session.declare_subscriber(key, zenoh.handlers.FifoChannel(D.get("fleet.fifo_capacity")))
             self._channel, self._kind = sub, kind
         else:
             put = self.queue.put
@@ -940,7 +1033,7 @@ class Inbox:
                 put((kind, str(sample.key_expr), sample.payload.to_bytes(), att.to_bytes() if att is not None else None))
 
             handler = zenoh.handlers.Callback(on_sample, indirect=self.mode == "thread")
-            sub = self.session.declare_subscriber(key, handler)
+            sub = session.declare_subscriber(key, handler)
         self.subscribers.append(sub)
         return sub
 

@@ -25,6 +25,12 @@ that started it; ``processes["fleet"]`` sums them: ``cpu_clock_per_step_ms``,
 ``leader`` (K,2), ``commands`` (K,N,2) (u_r, r_r applied over [t_k, t_k+1)),
 ``errors`` (K,N,2) = eta_i - eta_id - eta0, ``neighbor_distances`` (K,E),
 ``edges`` (E,2), ``vessel_ids`` (N,), ``offsets`` (N,2), ``trigger_times_<id>`` per vessel.
+
+``timeseries.rows`` (the fleet plant's checkpoint during a run, replaced by
+``timeseries.npz`` at the end): a header (:data:`ROWS_MAGIC`, N, E, the
+offsets and edges) followed by one float64 record per step, ``t``,
+``positions``, ``headings``, ``leader``, ``commands``, appended as steps are
+recorded; a record cut short by a kill is ignored (:meth:`RunRecorder.load_rows`).
 """
 
 from __future__ import annotations
@@ -36,6 +42,9 @@ from typing import Any
 import numpy as np
 
 SETTLE_S = 20.0  # "after 20 s" metrics of the paper scenario
+#: First bytes of a ``timeseries.rows`` checkpoint.
+ROWS_MAGIC = b"USVROWS1"
+ROWS_FILE = "timeseries.rows"
 
 
 class RunRecorder:
@@ -52,6 +61,7 @@ class RunRecorder:
         self.offsets = np.asarray(offsets_m, dtype=float)
         self.edges = list(edges)
         self.rows = 0
+        self.rows_appended = 0  # rows already in the timeseries.rows checkpoint
         self.trigger_times: dict[int, list[float]] = {i: [] for i in range(1, n_vessels + 1)}
 
     def record(self, k: int, t_s: float, positions: np.ndarray, headings: np.ndarray, leader_xy, commands: np.ndarray) -> None:
@@ -129,6 +139,67 @@ class RunRecorder:
         tmp = out_dir / "timeseries.tmp.npz"
         (np.savez_compressed if compress else np.savez)(tmp, **arrays)
         tmp.replace(out_dir / "timeseries.npz")
+
+    def _row_records(self, start: int, stop: int) -> np.ndarray:
+        """Rows ``start:stop`` as float64 records (t, positions, headings, leader, commands)."""
+        m = stop - start
+        n = self.n
+        return np.hstack([self.t[start:stop, None], self.positions[start:stop].reshape(m, 2 * n),
+                          self.headings[start:stop], self.leader[start:stop], self.commands[start:stop].reshape(m, 2 * n)])
+
+    def append_rows(self, out_dir: Path) -> None:
+        """Append the rows recorded since the last call to ``out_dir/timeseries.rows`` (a checkpoint).
+
+        Costs in proportion to the new rows only (rewriting the whole time series
+        every checkpoint grew with the run: 5-17 ms of CPU per write at 20-50
+        vessels, taken from the vessels in the middle of a paced step). The file
+        is written through the page cache without fsync: a killed process loses
+        nothing it wrote, a crashed machine may.
+        """
+        path = Path(out_dir) / ROWS_FILE
+        start, stop = self.rows_appended, self.rows
+        if stop <= start and path.exists():
+            return
+        with open(path, "ab") as f:
+            if f.tell() == 0:
+                edges = np.array(self.edges, dtype=np.int64).reshape(-1, 2)
+                f.write(ROWS_MAGIC + np.array([self.n, len(edges)], dtype=np.int64).tobytes()
+                        + self.offsets.astype(np.float64).tobytes() + edges.tobytes())
+            f.write(np.ascontiguousarray(self._row_records(start, stop), dtype=np.float64).tobytes())
+        self.rows_appended = stop
+
+    @classmethod
+    def load_rows(cls, path: Path) -> "RunRecorder":
+        """Rebuild a recorder from a ``timeseries.rows`` checkpoint (complete records only).
+
+        Raises
+        ------
+        ValueError
+            When the file does not start with a valid header.
+        """
+        raw = Path(path).read_bytes()
+        head = len(ROWS_MAGIC) + 16
+        if len(raw) < head or not raw.startswith(ROWS_MAGIC):
+            raise ValueError(f"{path}: not a time-series checkpoint")
+        n, n_edges = (int(v) for v in np.frombuffer(raw, dtype=np.int64, count=2, offset=len(ROWS_MAGIC)))
+        if not (0 < n < 1_000_000 and 0 <= n_edges < 10_000_000):
+            raise ValueError(f"{path}: implausible header (N = {n}, E = {n_edges})")
+        offsets = np.frombuffer(raw, dtype=np.float64, count=2 * n, offset=head).reshape(n, 2)
+        pos = head + 16 * n
+        edges = np.frombuffer(raw, dtype=np.int64, count=2 * n_edges, offset=pos).reshape(-1, 2)
+        pos += 16 * n_edges
+        width = 5 * n + 3
+        k = (len(raw) - pos) // (8 * width)
+        records = np.frombuffer(raw, dtype=np.float64, count=k * width, offset=pos).reshape(k, width)
+        rec = cls(n, max(k - 1, 0), offsets, [tuple(int(v) for v in e) for e in edges])
+        if k:
+            rec.t[:k] = records[:, 0]
+            rec.positions[:k] = records[:, 1:1 + 2 * n].reshape(k, n, 2)
+            rec.headings[:k] = records[:, 1 + 2 * n:1 + 3 * n]
+            rec.leader[:k] = records[:, 1 + 3 * n:3 + 3 * n]
+            rec.commands[:k] = records[:, 3 + 3 * n:].reshape(k, n, 2)
+        rec.rows = rec.rows_appended = k
+        return rec
 
     @classmethod
     def load(cls, path: Path) -> "RunRecorder":

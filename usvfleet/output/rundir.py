@@ -23,7 +23,7 @@ __all__ = ["EXISTING_POLICIES", "RUN_PRODUCTS", "RunDirError", "holds_run", "pre
 
 #: Files and folders that make a folder a run folder.
 RUN_PRODUCTS = (
-    "summary.json", "run.json", "plant.json", "timeseries.npz", "timeseries.part.npz", "radio.csv",
+    "summary.json", "run.json", "plant.json", "timeseries.npz", "timeseries.part.npz", "timeseries.rows", "radio.csv",
     "recording.rrd", "logs", "access", "checkpoints",
     "fig4_formation.png", "fig5_errors.png", "fig6_distances.png", "fig7_triggers.png",
 )

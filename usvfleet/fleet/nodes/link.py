@@ -42,6 +42,7 @@ from usvfleet.agents.quantizer import CodecError
 from usvfleet.config import defaults
 from usvfleet.config.builder import build_agent, build_link_model, radio_links
 from usvfleet.fleet.node import FleetProcess, add_process_args, run_main
+from usvfleet.fleet.transport import wait_matching
 from usvfleet.fleet.wire import (
     LEADER_STEP,
     STEP,
@@ -55,6 +56,9 @@ from usvfleet.fleet.wire import (
 )
 from usvfleet.output.checkpoint import Periodic
 from usvfleet.output.fatelog import FateLogWriter
+
+#: Longest wait (s) at the first tick for every participant's step subscription (direct data path).
+_FIRST_STEP_WAIT_S = 2.0
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -142,6 +146,11 @@ class LinkProcess:
                     continue
                 if not self.positions:
                     fp.mark_clock("start")
+                    # direct data path: a vessel announces itself once it reaches this process, but its
+                    # subscription to its step message may still be in flight on its own connection (a
+                    # step message sent before it is in would be lost): wait for it, briefly
+                    if fp.direct and not wait_matching(self.pub_step, _FIRST_STEP_WAIT_S, fp.stop):
+                        print("link: a participant's step subscription had not arrived at the first tick", flush=True)
                 pos = {0: tick.leader_xy}
                 for i in range(self.n):
                     pos[i + 1] = (float(tick.xy[i, 0]), float(tick.xy[i, 1]))

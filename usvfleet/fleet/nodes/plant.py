@@ -16,8 +16,8 @@ measurements; it applies the commands ``cmd/<i>`` over ``[t_k, t_k + dt)``
 * paced: steps start at ``k dt / speed`` of wall time; a vessel whose command
   for step k has not arrived keeps its previous command and the step counts as late.
 
-During the run it rewrites ``DIR/timeseries.npz`` every ``fleet.checkpoint_s``
-of wall time (a kill -9 loses less than a second); at the end (or on SIGTERM)
+During the run it appends the new steps to ``DIR/timeseries.rows`` every
+``fleet.checkpoint_s`` of wall time (a kill -9 loses less than a second); at the end (or on SIGTERM)
 it writes ``DIR/timeseries.npz`` with every step
 done so far and ``DIR/plant.json`` (status, steps, late steps, wall time).
 """
@@ -43,7 +43,7 @@ from usvfleet.fleet.node import FleetProcess, add_process_args, peak_rss_mb, run
 from usvfleet.fleet.transport import LivenessWatcher
 from usvfleet.fleet.wire import CMD, pack_stop_tick, pack_tick, sender_of
 from usvfleet.output.checkpoint import Periodic
-from usvfleet.output.record import RunRecorder, write_summary
+from usvfleet.output.record import ROWS_FILE, RunRecorder, write_summary
 
 
 def participants(n: int) -> set[str]:
@@ -100,7 +100,7 @@ class PlantProcess:
         self.pub_progress = fp.publisher(keys.stats("progress"))
         self._queryables = [
             # answered on Zenoh's network thread (no Python thread per queryable: one wake-up less per query)
-            fp.session.declare_queryable(keys.sense(i), zenoh.handlers.Callback(
+            fp.data.declare_queryable(keys.sense(i), zenoh.handlers.Callback(
                 lambda q, i=i: self._serve_sense(q, i), indirect=False), complete=True)
             for i in range(1, self.n + 1)
         ]
@@ -204,10 +204,10 @@ class PlantProcess:
                 self.rec.record(k, t, truth, self.plant.psi, lead, cmds)
                 return True
             self._publish_step(k, t, self.tx_prev)
-            # timeseries.npz rewritten during the run (a kill -9 loses < 1 s), while the vessels compute
-            # step k: a paced step's deadline does not pay for the write (tens of ms with 50 vessels)
+            # the rows since the last checkpoint appended to timeseries.rows (a kill -9 loses < 1 s), while
+            # the vessels compute step k; a cost in proportion to the new rows only
             if self.checkpoint.due():
-                self.rec.save_timeseries(self.fp.run_dir, compress=False)
+                self.rec.append_rows(self.fp.run_dir)
             if not collect(k, cmds, wall0):
                 return False
             self.rec.record(k, t, truth, self.plant.psi, lead, cmds)
@@ -313,6 +313,7 @@ class PlantProcess:
     def _finish(self, wall_s: float) -> None:
         run_dir: Path = self.fp.run_dir
         self.rec.save_timeseries(run_dir)
+        (run_dir / ROWS_FILE).unlink(missing_ok=True)  # the checkpoint, now in timeseries.npz
         steps = max(self.rec.rows - 1, 0)
         write_summary(run_dir / "plant.json", {
             "status": self.status, "steps": steps, "n_steps": self.n_steps, "wall_s": wall_s,

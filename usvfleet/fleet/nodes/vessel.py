@@ -47,11 +47,32 @@ def main(argv: list[str] | None = None) -> int:
     add_process_args(ap)
     args = ap.parse_args(argv)
     name = "leader" if args.leader else f"vessel-{args.vessel}"
+    if D.get("fleet.vessels_batch_sched"):
+        batch_scheduling()
     fp = FleetProcess(name, args)
     try:
         return run_leader(fp) if args.leader else run_vessel(fp, args.vessel)
     finally:
         fp.close()
+
+
+def batch_scheduling() -> bool:
+    """Put this process under ``SCHED_BATCH`` (``fleet.vessels_batch_sched``); False where the OS has none.
+
+    A batch process that wakes up does not preempt the one running: the
+    vessels, woken together by their step messages, leave the plant, the router
+    and the link emulator to finish the step's fan-out, and run one after the
+    other rather than interrupting each other. Their share of the CPU is
+    unchanged (same nice value); lowering a process to batch needs no privilege.
+    """
+    policy = getattr(os, "SCHED_BATCH", None)
+    if policy is None or not hasattr(os, "sched_setscheduler"):
+        return False
+    try:
+        os.sched_setscheduler(0, policy, os.sched_param(0))
+    except OSError:
+        return False
+    return True
 
 
 def run_vessel(fp: FleetProcess, vid: int) -> int:
@@ -75,7 +96,7 @@ def run_vessel(fp: FleetProcess, vid: int) -> int:
     def sense() -> RelativeMeasurement:
         nonlocal sense_count
         sense_count += 1
-        for reply in fp.session.get(sense_key, timeout=sense_timeout_s):
+        for reply in fp.data.get(sense_key, timeout=sense_timeout_s):
             fp.other_deliveries += 1
             if reply.ok is None:
                 continue
@@ -94,6 +115,8 @@ def run_vessel(fp: FleetProcess, vid: int) -> int:
     rx_received = 0
     faults = FaultSchedule(sc.faults, sc.dt_s)  # scheduled kill / freeze / radio silence of this vessel
     radio_silenced = 0
+    if not fp.wait_data_path([pub_tx, pub_cmd]):
+        return 0 if fp.stop.is_set() else 1
     fp.announce()
     while not fp.stop.is_set():
         kind, _key, payload, _att = fp.inbox.get()
@@ -181,6 +204,8 @@ def run_leader(fp: FleetProcess) -> int:
     fp.subscribe(keys.step(0), "step")
     pub_tx = fp.publisher(keys.radio_tx(0))
     pub_report = fp.publisher(keys.cmd(0))
+    if not fp.wait_data_path([pub_tx, pub_report]):
+        return 0 if fp.stop.is_set() else 1
     fp.announce()
     while not fp.stop.is_set():
         kind, _key, payload, _att = fp.inbox.get()
