@@ -1,6 +1,7 @@
 """Benchmark: how far the fleet runtime is from the limit of its transport, in one run.
 
-Run: ``.venv/bin/python bench/bench_limit.py [--duration 40] [--round-trips 3000] [--pairs 2] [--paced]``.
+Run: ``.venv/bin/python bench/bench_limit.py [--duration 40] [--round-trips 3000] [--pairs 2] [--paced
+[--baseline JSON [--baseline-pairs 2]]]``.
 
 Prints, measured in this one run on this machine:
 
@@ -24,7 +25,10 @@ Prints, measured in this one run on this machine:
    dt 20 ms and 50 vessels at dt 10 ms, paced at speed 1, and for each where a
    step's time goes (``fleet.trace_steps``: the delay after the plant's tick
    until the link has it, has sent every step message, the first and the last
-   vessel have theirs, the last command is sent and is at the plant).
+   vessel have theirs, the last command is sent and is at the plant); with
+   ``--baseline``, each paced case also in pairs against those defaults (e.g.
+   the router data path without batch scheduling: what the current defaults
+   gain, measured in the same minutes).
 
 The machine is shared: quote ratios from one run, and the load average
 printed at the start.
@@ -33,8 +37,10 @@ printed at the start.
 from __future__ import annotations
 
 import argparse
+import json
 import math
 import os
+import statistics
 import sys
 import tempfile
 import time
@@ -57,9 +63,13 @@ class NoViewer:
     no_rrd = True
 
 
-def fleet(sc: S.Scenario, viz: bool, clock: str = "lockstep", speed: float = 1.0, trace: bool = False) -> dict:
-    """Summary of one fleet run; with ``trace``, its ``chain`` (usvfleet.fleet.trace.chain_latency) too."""
-    D.set_defaults(fleet__trace_steps=trace)
+def fleet(sc: S.Scenario, viz: bool, clock: str = "lockstep", speed: float = 1.0, trace: bool = False,
+          overrides: dict | None = None) -> dict:
+    """Summary of one fleet run; with ``trace``, its ``chain`` (usvfleet.fleet.trace.chain_latency) too.
+
+    ``overrides`` are defaults-registry changes for this run only (``{"fleet.data_path": "router"}``).
+    """
+    D.set_defaults(fleet__trace_steps=trace, **{k.replace(".", "__"): v for k, v in (overrides or {}).items()})
     try:
         with tempfile.TemporaryDirectory() as d:
             res = launch(sc, Path(d) / "run", clock=clock, speed=speed, viewer_args=None if viz else NoViewer())
@@ -89,6 +99,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--round-trips", type=int, default=3000)
     ap.add_argument("--paced", action="store_true", help="also the paced runs of 20 and 50 vessels")
     ap.add_argument("--pairs", type=int, default=2, help="pairs of paper runs with and without viz (AB, BA, ...)")
+    ap.add_argument("--baseline", default=None, metavar="JSON",
+                    help='paced runs also with these defaults, in pairs with the current ones (e.g. '
+                         '\'{"fleet.data_path": "router", "fleet.vessels_batch_sched": false}\')')
+    ap.add_argument("--baseline-pairs", type=int, default=2, help="pairs (AB, BA, ...) per paced case with --baseline")
+    ap.add_argument("--paced-duration", type=float, default=20.0, help="simulated seconds of each paced run")
     args = ap.parse_args(argv)
     print(f"load average at start: {os.getloadavg()[0]:.1f} (2 cores)")
 
@@ -144,7 +159,7 @@ def main(argv: list[str] | None = None) -> int:
             print(f"  plain sleep loop at {dt * 1e3:.0f} ms (this machine's floor): "
                   f"{100 * sleep_loop_late_fraction(dt, 20.0):.1f} % of the ticks late")
         for n, dt in ((5, 0.01), (20, 0.01), (20, 0.02), (50, 0.02), (50, 0.01)):
-            sc = generate("line", n, duration_s=20.0, dt_s=dt)
+            sc = generate("line", n, duration_s=args.paced_duration, dt_s=dt)
             s = fleet(sc, viz=False, clock="paced", trace=True)
             f = s["processes"]["fleet"]
             print(f"  paced {n} vessels dt {dt * 1e3:.0f} ms: late steps {s['late_steps']}/{s['steps']} "
@@ -159,7 +174,25 @@ def main(argv: list[str] | None = None) -> int:
                 if label in chain:
                     c = chain[label]
                     print(f"      {label:<34} {c['p50']:6.2f} / {c['p90']:6.2f} / {c['p99']:6.2f}")
+            if args.baseline:
+                paired_late(sc, json.loads(args.baseline), args.baseline_pairs)
     return 0
+
+
+def late_percent(s: dict) -> float:
+    return 100.0 * (s.get("late_steps") or 0) / max(s["steps"], 1)
+
+
+def paired_late(sc: S.Scenario, baseline: dict, pairs: int) -> None:
+    """Late steps of paced runs with the current defaults and with ``baseline``, in pairs BA, AB, ..."""
+    late: dict[str, list[float]] = {"current": [], "baseline": []}
+    for i in range(pairs):
+        for side in (("baseline", "current") if i % 2 == 0 else ("current", "baseline")):
+            s = fleet(sc, viz=False, clock="paced", overrides=baseline if side == "baseline" else None)
+            late[side].append(late_percent(s))
+    print(f"    late steps, current defaults: {', '.join(f'{x:.1f}' for x in late['current'])} %; "
+          f"baseline {json.dumps(baseline)}: {', '.join(f'{x:.1f}' for x in late['baseline'])} %  "
+          f"(medians {statistics.median(late['current']):.1f} / {statistics.median(late['baseline']):.1f} %)")
 
 
 def split_deliveries(s: dict, direct: bool) -> tuple[float, float]:

@@ -254,9 +254,11 @@ class LinkProcess:
             inbox[d.dst].append((d.src, d.payload))
             self.transport["rx_published"] += 1
         self.pub_step[0].put(LEADER_STEP.pack(k, t))
+        # Python floats once per step, not numpy scalars one by one (a third of the fan-out's own time)
+        onboard, psi = tick.onboard.tolist(), tick.psi.tolist()
         for i in range(1, self.n + 1):
-            u, v, r = tick.onboard[i - 1]
-            self.pub_step[i].put(pack_step(k, t, float(u), float(v), float(r), float(tick.psi[i - 1]), inbox[i]))
+            u, v, r = onboard[i - 1]
+            self.pub_step[i].put(pack_step(k, t, u, v, r, psi[i - 1], inbox[i]))
         self.fp.trace.mark("out", k)
         self.next_k = k + 1
         if self.checkpoint.due():
