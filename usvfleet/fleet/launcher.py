@@ -383,8 +383,8 @@ def _data_path_args(own_router: bool, access: Path | None) -> dict[str, Any]:
     Only a run whose processes all run here (the launcher starts its own
     router) goes direct: the plant and the link emulator listen on a free
     loopback port each and enforce the run's ACL from the access folder;
-    vessels and the leader connect to both. A run across hosts keeps its data
-    on the routers.
+    vessels and the leader connect to both, and the link emulator to the
+    plant's (for the tick). A run across hosts keeps its data on the routers.
     """
     if not own_router or access is None or D.get("fleet.data_path") != "direct":
         return {}
@@ -396,7 +396,7 @@ def _data_path_args(own_router: bool, access: Path | None) -> dict[str, Any]:
         link_port = free_loopback_port()
     plant_ep, link_ep = f"tcp/127.0.0.1:{plant_port}", f"tcp/127.0.0.1:{link_port}"
     return {"plant": ["--data-listen", plant_ep, "--access", str(access)],
-            "link": ["--data-listen", link_ep, "--access", str(access)],
+            "link": ["--data-listen", link_ep, "--access", str(access), "--data-upstream", plant_ep],
             "vessel": ["--data-connect", plant_ep, "--data-connect", link_ep],
             "endpoints": {"plant": plant_ep, "link": link_ep}}
 

@@ -46,6 +46,8 @@ def add_process_args(ap: argparse.ArgumentParser) -> None:
     # endpoint each (and enforce the run's ACL from --access); vessels and the leader connect to both
     ap.add_argument("--data-listen", default=None, help="endpoint of this process's data-path session")
     ap.add_argument("--data-connect", action="append", default=[], help="data-path endpoint to connect to")
+    ap.add_argument("--data-upstream", default=None,
+                    help="the link emulator: the plant's data endpoint, for its tick (a session of its own)")
     ap.add_argument("--access", type=Path, default=None, help="access folder (the listening side's ACL)")
 
 
@@ -73,8 +75,9 @@ class FleetProcess:
     the process opens a second session, :attr:`data`, a Zenoh peer on the
     direct data path; :meth:`subscribe`, :meth:`subscribe_callback` and
     :meth:`publisher` put the data-path keys (:meth:`Keys.on_data_path`) on it
-    and everything else on the router's session. Without them :attr:`data` is
-    the router's session.
+    and everything else on the router's session. The link emulator also opens
+    :attr:`upstream` (``--data-upstream``), connected to the plant's data
+    session, for the tick. Without them both are the router's session.
     """
 
     def __init__(self, name: str, args: argparse.Namespace, subscriptions: int = 1,
@@ -101,14 +104,19 @@ class FleetProcess:
         self.session = zenoh.open(client_config(args.router, allow_remote=args.allow_remote,
                                                 credentials=credentials))
         self.data = self.session
-        if args.data_listen or args.data_connect:
-            try:
+        self.upstream = self.session
+        try:
+            if args.data_listen or args.data_connect:
                 self.data = zenoh.open(data_config(
                     listen=args.data_listen, connect=args.data_connect, credentials=credentials,
                     access=router_auth(args.access) if args.data_listen and args.access is not None else None))
-            except BaseException:
-                self.session.close()
-                raise
+            if args.data_upstream:
+                # its own session: the link emulator's data session enforces the ACL on the vessels that
+                # connect to it, and a face it opened itself carries no user name it could match
+                self.upstream = zenoh.open(data_config(connect=[args.data_upstream], credentials=credentials))
+        except BaseException:
+            self._close_sessions()
+            raise
         self.inbox = Inbox(self.session, receive, expected_subscriptions=subscriptions)
         for sig in (signal.SIGTERM, signal.SIGINT):
             signal.signal(sig, self._on_signal)
@@ -119,7 +127,10 @@ class FleetProcess:
         self.inbox.wake_from_signal()
 
     def session_for(self, key: str) -> zenoh.Session:
-        """The session that carries ``key``: :attr:`data` for the data path, the router's otherwise."""
+        """The session that carries ``key``: :attr:`data` for the data path (:attr:`upstream` for the
+        link emulator's tick), the router's otherwise."""
+        if key == self.keys.truth("tick") and self.upstream is not self.session:
+            return self.upstream
         return self.data if self.keys.on_data_path(key) else self.session
 
     @property
@@ -205,8 +216,12 @@ class FleetProcess:
                 self._token.undeclare()
             except Exception:  # noqa: BLE001
                 pass
-        if self.direct:
-            self.data.close()
+        self._close_sessions()
+
+    def _close_sessions(self) -> None:
+        for extra in {id(self.upstream): self.upstream, id(self.data): self.data}.values():
+            if extra is not self.session:
+                extra.close()
         self.session.close()
 
 

@@ -640,14 +640,16 @@ class Keys:
         """Every participant's command (the plant subscribes to it)."""
         return self._k("cmd", "*")
 
-    #: Families of keys that make up the per-step data path (``fleet.data_path``): step messages,
-    #: commands, radio transmissions and sensing. Everything else (truth for the link emulator and the
-    #: viewer, statistics, liveliness, control) always goes through the router.
-    DATA_PATH = ("step", "cmd", "radio/tx", "sense")
+    #: Keys (and families of keys) that make up the per-step data path (``fleet.data_path``): the
+    #: plant's tick to the link emulator, step messages, commands, radio transmissions and sensing.
+    #: Everything else (the viewer's truth frames, statistics, liveliness, control) always goes through
+    #: the router.
+    DATA_PATH = ("truth/tick", "step", "cmd", "radio/tx", "sense")
 
     def on_data_path(self, key: str) -> bool:
         """Whether ``key`` (one of this run's keys, possibly with a trailing wildcard) is on the data path."""
-        return any(key.startswith(f"{self.root}/{family}/") for family in self.DATA_PATH)
+        return any(key == f"{self.root}/{family}" or key.startswith(f"{self.root}/{family}/")
+                   for family in self.DATA_PATH)
 
     # -- radio (only through the link emulator)
     def radio_tx(self, i: int) -> str:

@@ -10,12 +10,13 @@ exist (N vessels; ``bench/bench_limit.py`` counts them on a running fleet)::
     vessel i / leader --radio/tx/<i>--> link (only when it transmits, before its command)
     vessel i / leader --cmd/<i>-------> plant
 
-Paths (``fleet.data_path``): by default every message above except the two
-truth messages travels on the direct data path, peer to peer: each vessel's
-(and the leader's) data session connects straight to the plant's and the
-link emulator's listening sessions, which authenticate it and enforce the
-run's ACL themselves. ``truth/*``, statistics, liveliness and control always
-go through the router (the link emulator hears the tick there). With
+Paths (``fleet.data_path``): by default every message above except the
+viewer's ``truth/frame`` travels on the direct data path, peer to peer: each
+vessel's (and the leader's) data session connects straight to the plant's and
+the link emulator's listening sessions, which authenticate it and enforce the
+run's ACL themselves; the link emulator takes the tick on a session of its own
+connected to the plant's. ``truth/frame``, statistics, liveliness and control
+always go through the router. With
 ``fleet.data_path = "router"``, or a run across hosts, everything goes through
 the router. Same messages, same order per sender, same run.
 

@@ -40,7 +40,7 @@ from usvfleet.config.builder import build_plant, edge_names
 from usvfleet.config.faults import FaultSchedule
 from usvfleet.config.scenario import n_steps_of
 from usvfleet.fleet.node import FleetProcess, add_process_args, peak_rss_mb, run_main
-from usvfleet.fleet.transport import LivenessWatcher
+from usvfleet.fleet.transport import LivenessWatcher, wait_matching
 from usvfleet.fleet.wire import CMD, pack_stop_tick, pack_tick, sender_of
 from usvfleet.output.checkpoint import Periodic
 from usvfleet.output.record import ROWS_FILE, RunRecorder, write_summary
@@ -158,6 +158,10 @@ class PlantProcess:
         missing = self.wait_names
         while missing and not fp.stop.is_set() and time.monotonic() < deadline:
             missing = watcher.wait_for(self.wait_names, 0.1)
+        # the link emulator's subscription to the tick may come on its own connection (the direct data
+        # path), not behind its liveliness token: the first tick must not go out before it is in
+        if not missing and not wait_matching([self.pub_tick], max(deadline - time.monotonic(), 0.0), fp.stop):
+            missing = {"link"}
         if missing:
             why = "stopped" if fp.stop.is_set() else f"not alive after {self.start_timeout_s:g} s"
             print(f"plant: participants {why}: {sorted(missing)}", flush=True)
