@@ -101,6 +101,8 @@ class FleetProcess:
         self.trace = StepTrace(name)  # fleet.trace_steps: wall time of this process's part of each step
         # credentials come from the file named in the environment, never from the command line
         credentials = credentials_from_env()
+        if args.data_listen and args.access is None:  # a data listener is never open to anyone
+            raise InvalidInputError("--data-listen needs --access (the listener enforces the run's ACL)")
         self.session = zenoh.open(client_config(args.router, allow_remote=args.allow_remote,
                                                 credentials=credentials))
         self.data = self.session
@@ -109,7 +111,7 @@ class FleetProcess:
             if args.data_listen or args.data_connect:
                 self.data = zenoh.open(data_config(
                     listen=args.data_listen, connect=args.data_connect, credentials=credentials,
-                    access=router_auth(args.access) if args.data_listen and args.access is not None else None))
+                    access=router_auth(args.access) if args.data_listen else None))
             if args.data_upstream:
                 # its own session: the link emulator's data session enforces the ACL on the vessels that
                 # connect to it, and a face it opened itself carries no user name it could match
