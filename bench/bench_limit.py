@@ -1,7 +1,7 @@
 """Benchmark: how far the fleet runtime is from the limit of its transport, in one run.
 
 Run: ``.venv/bin/python bench/bench_limit.py [--duration 40] [--round-trips 3000] [--pairs 2] [--paced
-[--baseline JSON [--baseline-pairs 2]]]``.
+[--paced-cases 20:0.01,...] [--baseline JSON [--baseline-pairs 2]]]``.
 
 Prints, measured in this one run on this machine:
 
@@ -98,12 +98,15 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--duration", type=float, default=40.0, help="simulated seconds of the paper runs")
     ap.add_argument("--round-trips", type=int, default=3000)
     ap.add_argument("--paced", action="store_true", help="also the paced runs of 20 and 50 vessels")
-    ap.add_argument("--pairs", type=int, default=2, help="pairs of paper runs with and without viz (AB, BA, ...)")
+    ap.add_argument("--pairs", type=int, default=2,
+                    help="pairs of paper runs with and without viz (AB, BA, ...; 0: none, the paced part only)")
     ap.add_argument("--baseline", default=None, metavar="JSON",
                     help='paced runs also with these defaults, in pairs with the current ones (e.g. '
                          '\'{"fleet.data_path": "router", "fleet.vessels_batch_sched": false}\')')
     ap.add_argument("--baseline-pairs", type=int, default=2, help="pairs (AB, BA, ...) per paced case with --baseline")
     ap.add_argument("--paced-duration", type=float, default=20.0, help="simulated seconds of each paced run")
+    ap.add_argument("--paced-cases", default="5:0.01,20:0.01,20:0.02,50:0.02,50:0.01",
+                    help="paced cases as VESSELS:DT_S, comma-separated")
     args = ap.parse_args(argv)
     print(f"load average at start: {os.getloadavg()[0]:.1f} (2 cores)")
 
@@ -149,21 +152,23 @@ def main(argv: list[str] | None = None) -> int:
             print(f"  ratio {name:<12} CPU/step / (deliveries x ping-pong + compute) = "
                   f"{f['cpu_clock_per_step_ms']:.2f} / ({on_path:.1f} x {per_msg_direct_ms:.3f} + {routed:.1f} x "
                   f"{per_msg_ms:.3f} + {compute_ms:.3f}) = {f['cpu_clock_per_step_ms'] / limit:.2f}  (target <= 1.3)")
-    geo = math.exp(sum(math.log(r) for r in pair_ratios) / len(pair_ratios))
-    best_without = max(s["realtime_factor"] for s in runs[False])
-    print(f"  real-time factor with viz / without, per pair: {', '.join(f'{r:.2f}' for r in pair_ratios)}; "
-          f"geometric mean {geo:.2f}  (target >= 0.9);  fleet / in-process = {best_without * inproc_wall / args.duration:.3f}")
+    if pair_ratios:  # --pairs 0: the paced part only
+        geo = math.exp(sum(math.log(r) for r in pair_ratios) / len(pair_ratios))
+        best_without = max(s["realtime_factor"] for s in runs[False])
+        print(f"  real-time factor with viz / without, per pair: {', '.join(f'{r:.2f}' for r in pair_ratios)}; "
+              f"geometric mean {geo:.2f}  (target >= 0.9);  fleet / in-process = "
+              f"{best_without * inproc_wall / args.duration:.3f}")
 
     if args.paced:
         for dt in (0.01, 0.02):
             print(f"  plain sleep loop at {dt * 1e3:.0f} ms (this machine's floor): "
                   f"{100 * sleep_loop_late_fraction(dt, 20.0):.1f} % of the ticks late")
-        for n, dt in ((5, 0.01), (20, 0.01), (20, 0.02), (50, 0.02), (50, 0.01)):
+        for n, dt in parse_cases(args.paced_cases):
             sc = generate("line", n, duration_s=args.paced_duration, dt_s=dt)
             s = fleet(sc, viz=False, clock="paced", trace=True)
             f = s["processes"]["fleet"]
             print(f"  paced {n} vessels dt {dt * 1e3:.0f} ms: late steps {s['late_steps']}/{s['steps']} "
-                  f"({100 * s['late_steps'] / max(s['steps'], 1):.1f} %), late commands "
+                  f"({late_percent(s):.1f} %), late commands "
                   f"{100 * (s.get('late_commands') or 0) / max(s['steps'] * n, 1):.2f} %, achieved "
                   f"{s['realtime_factor']:.2f}x, CPU/step {f['cpu_clock_per_step_ms']:.2f} ms "
                   f"({f['cpu_clock_per_step_ms'] / (2e3 * dt):.0%} of the 2 cores), command delay ms "
@@ -180,7 +185,19 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def late_percent(s: dict) -> float:
+    """Share of a paced run's steps with a late command (%)."""
     return 100.0 * (s.get("late_steps") or 0) / max(s["steps"], 1)
+
+
+def parse_cases(text: str) -> list[tuple[int, float]]:
+    """``"20:0.01,50:0.02"`` -> [(20, 0.01), (50, 0.02)]: vessels and step (s) of each paced case."""
+    try:
+        cases = [(int(n), float(dt)) for n, dt in (c.split(":") for c in text.split(",") if c.strip())]
+    except ValueError:
+        raise SystemExit(f"--paced-cases: expected VESSELS:DT_S,... (e.g. 20:0.01), got {text!r}") from None
+    if not cases or any(n < 1 or not dt > 0 for n, dt in cases):
+        raise SystemExit(f"--paced-cases: at least one case, vessels >= 1 and a step > 0 s, got {text!r}")
+    return cases
 
 
 def paired_late(sc: S.Scenario, baseline: dict, pairs: int) -> None:

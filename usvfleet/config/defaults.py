@@ -174,7 +174,9 @@ DEFAULTS: dict[str, Any] = {
     # vessels and the leader run under SCHED_BATCH (Linux; no privilege needed): a vessel woken by its step
     # message does not preempt the plant, the router or the link emulator in the middle of the step's
     # fan-out, and the vessels of a step run one after the other instead of interrupting each other
-    # (20 vessels paced at dt 10 ms: late steps 1.7-2.5 % instead of 1.7-9.2 %, bench/bench_limit.py --paced)
+    # (20 vessels paced at dt 10 ms, three pairs: late steps 1.6-1.8 % against 2.2-2.4 % without, from
+    # bench/bench_limit.py --pairs 0 --paced --paced-cases 20:0.01 --baseline '{"fleet.vessels_batch_sched": false}'
+    # --baseline-pairs 3)
     "fleet.vessels_batch_sched": True,
     # capacity (samples) of a process's FIFO channel; a full channel makes Zenoh wait, never drop
     "fleet.fifo_capacity": 4096,
