@@ -171,6 +171,13 @@ class FleetProcess:
         self._subs.append(self.session_for(key).declare_subscriber(key, zenoh.handlers.Callback(callback, indirect=False)))
         self.declared_keys.append(key)
 
+    def watch(self, name: str, on_change: Any) -> None:
+        """Call ``on_change(alive: bool)`` (on Zenoh's thread) when participant ``name``'s token comes or goes."""
+        key = self.keys.alive(name)
+        self._subs.append(self.session.liveliness().declare_subscriber(
+            key, lambda sample: on_change(sample.kind == zenoh.SampleKind.PUT), history=True))
+        self.declared_keys.append(key)
+
     def deliveries(self) -> int:
         """Messages this process has received so far (samples, query replies, queries served)."""
         return self.inbox.received + self.other_deliveries

@@ -749,6 +749,7 @@ class Keys:
                 "publish": [self._k("step", "*"), self.stats("link"), self.events],
                 "subscribe": [self.radio_tx_all, self.truth("tick")],
                 "serve": [self.control_net],
+                "watch": [self.alive("viz")],  # its statistics at the viewer's rate only while one is there
             }
         elif name == "leader":
             table = {"publish": [self.radio_tx(0), self.cmd(0)], "subscribe": [self.step(0)]}

@@ -27,15 +27,17 @@ own send time and out with the next step.
 
 At the end it writes ``DIR/radio.csv`` (the per-message fate log) and publishes
 its counters on ``stats/final/link``; during the run it publishes them on
-``stats/link`` every ``viz.link_stats_period_s`` of simulation time (the
-in-process runtime's rate, so the viewer's drop marks and network plots are as
-timely in both runtimes), and at least every 0.5 s of wall time.
+``stats/link`` every ``viz.link_stats_period_s`` of simulation time while a
+viewer is in the run (the in-process runtime's rate, so the viewer's drop marks
+and network plots are as timely in both runtimes; it watches the viewer's
+liveliness token), and at least every 0.5 s of wall time.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import threading
 import time
 
 from usvfleet.agents.quantizer import CodecError
@@ -96,6 +98,11 @@ class LinkProcess:
         fp.subscribe(fp.keys.radio_tx_all, "tx")
         fp.subscribe(fp.keys.truth("tick"), "tick")
         self._queryable = fp.session.declare_queryable(fp.keys.control_net, self._on_control, complete=True)
+        # the statistics at the viewer's rate (viz.link_stats_period_s of simulation time) while a viewer is
+        # in the run; otherwise every 0.5 s of wall time, for the launcher's progress line (each costs
+        # about 0.6 ms: counters of every link, their state, JSON)
+        self.viewer = threading.Event()
+        fp.watch("viz", lambda alive: self.viewer.set() if alive else self.viewer.clear())
 
     def run(self) -> int:
         fp = self.fp
@@ -264,7 +271,7 @@ class LinkProcess:
         if self.checkpoint.due():
             self.fate_log.append(self.model.fate_rows())
         now = time.perf_counter()
-        if t + 1e-9 >= self.next_stats_t or now - self.last_stats > 0.5:
+        if (self.viewer.is_set() and t + 1e-9 >= self.next_stats_t) or now - self.last_stats > 0.5:
             self.last_stats = now
             self.next_stats_t = t + self.stats_period_s
             self.pub_stats.put(json.dumps({"t_s": t, "counters": self.model.counters(),
