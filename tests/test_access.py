@@ -267,10 +267,17 @@ def _attack_data_path(out: Path, run: dict, keys: Keys, fuzz_keys: list[str], se
     """Forge and fuzz on the plant's and the link emulator's data endpoints (run in a thread)."""
     eps = [run["data_endpoints"]["plant"], run["data_endpoints"]["link"]]
     rng = random.Random(15)
+    # both listeners are up once the plant's clock runs (the plant listens before it waits for the link's
+    # token, the link before it declares it): connecting earlier only races the listeners' start-up
+    log = out / "logs" / "plant.log"
+    deadline = time.monotonic() + 90
+    while not (log.exists() and "clock started" in log.read_text()):
+        assert time.monotonic() < deadline, "the clock did not start"
+        time.sleep(0.01)
     with zenoh.open(data_config(connect=eps)) as outsider, \
             zenoh.open(data_config(connect=eps, credentials=participant_credentials(out / "access", "net"))) as fuzzer, \
             zenoh.open(data_config(connect=eps, credentials=participant_credentials(out / "access", "vessel-2"))) as v2:
-        deadline = time.monotonic() + 30
+        deadline = time.monotonic() + 10
         while len(list(fuzzer.info.peers_zid())) < 2 or len(list(v2.info.peers_zid())) < 2:
             assert time.monotonic() < deadline, "the data endpoints did not admit valid credentials"
             time.sleep(0.02)

@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import math
 import signal
+import socket
 import struct
 import sys
 import threading
@@ -24,6 +25,7 @@ from usvfleet.fleet.transport import (
     MalformedMessage,
     client_config,
     endpoint_host_port,
+    free_listen_port,
     free_loopback_port,
     is_loopback_endpoint,
     open_session,
@@ -126,6 +128,17 @@ def test_router_cli_refuses_remote_listen(tmp_path: Path) -> None:
 def test_free_loopback_port_is_bindable() -> None:
     port = free_loopback_port()
     assert 0 < port < 65536
+
+
+def test_free_listen_port_is_bindable_below_the_ephemeral_range() -> None:
+    """The data path's listen ports: never a port the kernel could give a retrying client as its source."""
+    first_ephemeral = int(Path("/proc/sys/net/ipv4/ip_local_port_range").read_text().split()[0])
+    a = free_listen_port()
+    b = free_listen_port(exclude={a})
+    assert a != b and all(10000 <= p < first_ephemeral for p in (a, b))
+    for p in (a, b):
+        with socket.socket() as s:
+            s.bind(("127.0.0.1", p))
 
 
 # --------------------------------------------------------------------------- router

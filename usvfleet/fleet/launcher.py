@@ -388,12 +388,12 @@ def _data_path_args(own_router: bool, access: Path | None) -> dict[str, Any]:
     """
     if not own_router or access is None or D.get("fleet.data_path") != "direct":
         return {}
-    from usvfleet.fleet.transport import free_loopback_port
+    from usvfleet.fleet.transport import free_listen_port
 
-    plant_port = free_loopback_port()
-    link_port = free_loopback_port()
-    while link_port == plant_port:
-        link_port = free_loopback_port()
+    # below the ephemeral range: the vessels start before the plant and retry until it listens, and a
+    # retry to a free ephemeral port can connect to itself and take the port from the plant
+    plant_port = free_listen_port()
+    link_port = free_listen_port(exclude={plant_port})
     plant_ep, link_ep = f"tcp/127.0.0.1:{plant_port}", f"tcp/127.0.0.1:{link_port}"
     return {"plant": ["--data-listen", plant_ep, "--access", str(access)],
             "link": ["--data-listen", link_ep, "--access", str(access), "--data-upstream", plant_ep],

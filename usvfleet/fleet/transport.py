@@ -39,12 +39,14 @@ from __future__ import annotations
 import contextlib
 import ipaddress
 import json
+import os
 import re
 import socket
 import struct
 import threading
 import time
 from collections.abc import Callable, Iterable, Iterator, Sequence
+from pathlib import Path
 from typing import Any
 
 import zenoh
@@ -62,6 +64,7 @@ __all__ = [
     "client_config",
     "data_config",
     "endpoint_host_port",
+    "free_listen_port",
     "free_loopback_port",
     "is_loopback_endpoint",
     "open_session",
@@ -210,6 +213,49 @@ def free_loopback_port() -> int:
     with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
         s.bind(("127.0.0.1", 0))
         return int(s.getsockname()[1])
+
+
+def free_listen_port(exclude: Iterable[int] = (), low: int = 10000) -> int:
+    """Return a TCP port free on 127.0.0.1 right now, below the kernel's ephemeral range.
+
+    For a listener whose clients start first and keep retrying: the kernel
+    never hands such a port out as a client's source port, so a retrying
+    client can never connect to itself (a TCP self-connection to a free
+    ephemeral port would take the port from the listener). The scan starts at
+    an offset derived from the process id, so that concurrent launchers seldom
+    try the same ports; another process may still take the port before it is
+    used.
+
+    Parameters
+    ----------
+    exclude : iterable of int, optional
+        Ports not to return (ones already chosen for other listeners).
+    low : int, optional
+        Lowest port to consider.
+
+    Raises
+    ------
+    OSError
+        When no port between ``low`` and the ephemeral range is free.
+    """
+    try:
+        high = int(Path("/proc/sys/net/ipv4/ip_local_port_range").read_text().split()[0])
+    except (OSError, ValueError, IndexError):
+        high = 32768  # Linux's default start of the range
+    span = max(high - low, 1)
+    start = (os.getpid() * 7919) % span
+    skip = set(exclude)
+    for i in range(span):
+        port = low + (start + i) % span
+        if port in skip:
+            continue
+        with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+            try:
+                s.bind(("127.0.0.1", port))
+            except OSError:
+                continue
+            return port
+    raise OSError(f"no free TCP port on 127.0.0.1 between {low} and {high}")
 
 
 # --------------------------------------------------------------------------- configs
