@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from usvfleet.output.record import RunRecorder
+from usvfleet.output.record import ROWS_FILE, RunRecorder
 
 ROWS_PER_CHECKPOINT = 50  # 0.5 s of wall time at dt 10 ms, paced at speed 1
 
@@ -57,7 +57,7 @@ def main(argv: list[str] | None = None) -> int:
                     rec.rows_appended = rows - ROWS_PER_CHECKPOINT
                     rec.append_rows(out)
 
-                (out / "timeseries.rows").unlink(missing_ok=True)
+                (out / ROWS_FILE).unlink(missing_ok=True)
                 rec.append_rows(out)  # the header once
                 appended = _cpu_ms(append, args.repeat)
                 print(f"{n:3d} vessels, {rows:5d} rows so far: rewrite {rewrite:6.2f} ms, "

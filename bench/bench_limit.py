@@ -215,19 +215,17 @@ def paired_late(sc: S.Scenario, baseline: dict, pairs: int) -> None:
 def split_deliveries(s: dict, direct: bool) -> tuple[float, float]:
     """Deliveries per step (clock phase) on the direct data path and through the router.
 
-    On the direct path every delivery to a vessel, the leader and the plant
-    travels peer to peer, and so do the link emulator's except the plant's tick
-    (one per step); the viewer and the launcher hear everything through the
-    router. Without the direct path every delivery goes through the router.
+    On the direct path every delivery to a vessel, the leader, the plant and
+    the link emulator (the tick too) travels peer to peer; the viewer and the
+    launcher hear everything through the router. Without the direct path every
+    delivery goes through the router.
     """
     procs, steps = s["processes"], max(s["steps"], 1)
     total = s["processes"]["fleet"]["deliveries_per_step"]
     if not direct:
         return 0.0, total
     on_path = sum((p.get("deliveries_clock") or 0) for n, p in procs.items()
-                  if n in ("plant", "leader") or n.startswith("vessel-"))
-    on_path += max((procs.get("link", {}).get("deliveries_clock") or 0) - steps, 0)
-    on_path /= steps
+                  if n in ("plant", "leader", "link") or n.startswith("vessel-")) / steps
     return on_path, max(total - on_path, 0.0)
 
 

@@ -425,14 +425,13 @@ def wait_matching(endpoints: Iterable[Any], timeout_s: float, stop: threading.Ev
     """
     pending = list(endpoints)
     deadline = time.monotonic() + timeout_s
-    while pending:
+    while True:
         pending = [e for e in pending if not e.matching_status.matching]
         if not pending:
-            break
+            return True
         if time.monotonic() >= deadline or (stop is not None and stop.is_set()):
             return False
         time.sleep(poll_s)
-    return True
 
 
 def router_config(

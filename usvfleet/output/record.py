@@ -36,6 +36,7 @@ recorded; a record cut short by a kill is ignored (:meth:`RunRecorder.load_rows`
 from __future__ import annotations
 
 import json
+import math
 from pathlib import Path
 from typing import Any
 
@@ -140,19 +141,24 @@ class RunRecorder:
         (np.savez_compressed if compress else np.savez)(tmp, **arrays)
         tmp.replace(out_dir / "timeseries.npz")
 
+    @staticmethod
+    def _row_layout(n: int) -> tuple[tuple[str, tuple[int, ...]], ...]:
+        """The fields of one ``timeseries.rows`` record of ``n`` vessels, in order, with their shape per step."""
+        return (("t", ()), ("positions", (n, 2)), ("headings", (n,)), ("leader", (2,)), ("commands", (n, 2)))
+
     def _row_records(self, start: int, stop: int) -> np.ndarray:
-        """Rows ``start:stop`` as float64 records (t, positions, headings, leader, commands)."""
+        """Rows ``start:stop`` as float64 records (:meth:`_row_layout`)."""
         m = stop - start
-        n = self.n
-        return np.hstack([self.t[start:stop, None], self.positions[start:stop].reshape(m, 2 * n),
-                          self.headings[start:stop], self.leader[start:stop], self.commands[start:stop].reshape(m, 2 * n)])
+        return np.hstack([getattr(self, name)[start:stop].reshape(m, math.prod(shape))
+                          for name, shape in self._row_layout(self.n)])
 
     def append_rows(self, out_dir: Path) -> None:
         """Append the rows recorded since the last call to ``out_dir/timeseries.rows`` (a checkpoint).
 
         Costs in proportion to the new rows only (rewriting the whole time series
-        every checkpoint grew with the run: 5-17 ms of CPU per write at 20-50
-        vessels, taken from the vessels in the middle of a paced step). The file
+        every checkpoint grew with the run: 3-18 ms of CPU per write at 20-50
+        vessels, taken from the vessels in the middle of a paced step;
+        ``bench/bench_checkpoint.py``). The file
         is written through the page cache without fsync: a killed process loses
         nothing it wrote, a crashed machine may.
         """
@@ -188,16 +194,16 @@ class RunRecorder:
         pos = head + 16 * n
         edges = np.frombuffer(raw, dtype=np.int64, count=2 * n_edges, offset=pos).reshape(-1, 2)
         pos += 16 * n_edges
-        width = 5 * n + 3
+        layout = cls._row_layout(n)
+        width = sum(math.prod(shape) for _, shape in layout)
         k = (len(raw) - pos) // (8 * width)
         records = np.frombuffer(raw, dtype=np.float64, count=k * width, offset=pos).reshape(k, width)
         rec = cls(n, max(k - 1, 0), offsets, [tuple(int(v) for v in e) for e in edges])
-        if k:
-            rec.t[:k] = records[:, 0]
-            rec.positions[:k] = records[:, 1:1 + 2 * n].reshape(k, n, 2)
-            rec.headings[:k] = records[:, 1 + 2 * n:1 + 3 * n]
-            rec.leader[:k] = records[:, 1 + 3 * n:3 + 3 * n]
-            rec.commands[:k] = records[:, 3 + 3 * n:].reshape(k, n, 2)
+        col = 0
+        for name, shape in layout:
+            w = math.prod(shape)
+            getattr(rec, name)[:k] = records[:, col:col + w].reshape((k, *shape))
+            col += w
         rec.rows = rec.rows_appended = k
         return rec
 
