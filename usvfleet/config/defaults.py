@@ -185,8 +185,15 @@ DEFAULTS: dict[str, Any] = {
     "fleet.trace_steps": False,
     # polling period (s) of a timed wait on a FIFO channel (zenoh-python has no timed recv)
     "fleet.fifo_poll_s": 0.0002,
-    "fleet.zenoh_runtime": "(app: (worker_threads: 1), acc: (worker_threads: 1), tx: (worker_threads: 1), "
-                           "rx: (worker_threads: 1), net: (worker_threads: 1))",
+    # paced plant: how often (s) it looks for the step's commands until all are in (the resolution of
+    # the command delays it reports); a callback per command on Zenoh's thread cost more CPU
+    "fleet.paced_poll_s": 0.0005,
+    # every fleet process's Zenoh runtimes (ZENOH_RUNTIME, unless the launcher's environment sets it): all
+    # handed over to one runtime of one worker thread. Against one worker per runtime it cut the fleet's
+    # CPU per step by 12-22 % (paper fleet, lockstep, direct and router path; 50 vessels paced), with
+    # fewer late steps: fewer threads woken per message on a 2-core machine
+    "fleet.zenoh_runtime": "(app: (worker_threads: 1), acc: (handover: app), tx: (handover: app), "
+                           "rx: (handover: app), net: (handover: app))",
     # viewer / recording (the viz process and `simulate --viewer/--serve/--rrd`)
     # map frames every 0.2 s of simulation time (5 Hz): smooth enough to watch, cheap to log
     "viz.map_period_s": 0.2,

@@ -64,7 +64,7 @@ tells every process that the run is over.
 In paced mode the same messages flow, except the leader's report ``cmd/0``
 (nobody waits for it): 2N + 2 deliveries per step plus the radio. The plant
 does not wait for commands (one missing at the step's wall-clock end is late)
-and takes them on Zenoh's network thread as they come; the link serves each
+and looks for them every ``fleet.paced_poll_s`` until all are in; the link serves each
 tick as it comes with the transmissions that have arrived.
 """
 

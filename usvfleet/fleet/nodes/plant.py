@@ -27,6 +27,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import queue
 import struct
 import threading
 import time
@@ -57,8 +58,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--start-timeout", type=float, default=D.get("fleet.start_timeout_s"))
     ap.add_argument("--also-wait", action="append", default=[], help="extra process to wait for before the clock (e.g. viz)")
     args = ap.parse_args(argv)
-    # one subscription (cmd/*), read from the inbox in lockstep; in paced mode the plant takes commands on
-    # Zenoh's network thread itself (PlantProcess._on_paced_cmd) and its inbox stays empty
+    # one subscription (cmd/*), read from the inbox
     fp = FleetProcess("plant", args, subscriptions=1)
     try:
         return PlantProcess(fp, args.start_timeout, set(args.also_wait)).run()
@@ -104,16 +104,13 @@ class PlantProcess:
                 lambda q, i=i: self._serve_sense(q, i), indirect=False), complete=True)
             for i in range(1, self.n + 1)
         ]
-        # the vessels' commands and the leader's report (cmd/0)
-        if fp.lockstep:
-            fp.subscribe(keys.cmd_all, "cmd")
-        else:
-            # paced: each command is applied where it arrives, on Zenoh's network thread, and the main
-            # thread sleeps until the step's deadline: no wake-up of the main thread per command (20
-            # vessels at dt 10 ms: 2000 fewer per second of wall time)
+        # the vessels' commands and the leader's report (cmd/0), read from the inbox (a FIFO channel: the
+        # network thread hands each sample over without the GIL; the main thread reads them in a batch)
+        fp.subscribe(keys.cmd_all, "cmd")
+        if not fp.lockstep:
             self.paced_cmds = np.zeros((self.n, 2))
             self.wall0 = 0.0
-            fp.subscribe_callback(keys.cmd_all, self._on_paced_cmd)
+            self.poll_s = float(D.get("fleet.paced_poll_s"))
 
     # ------------------------------------------------------------ sensing
     def _serve_sense(self, query: zenoh.Query, vid: int) -> None:
@@ -279,35 +276,57 @@ class PlantProcess:
             if self.faults.killed(vid, k):
                 cmds[vid - 1] = 0.0
 
-    def _on_paced_cmd(self, sample: zenoh.Sample) -> None:
-        """Paced mode, on Zenoh's network thread: keep a vessel's newest command and when it came."""
-        now = time.perf_counter()
-        with self.lock:
-            self.fp.other_deliveries += 1
-            c = self._parse_cmd(str(sample.key_expr), sample.payload.to_bytes())
-            if c is None or c[1] == 0:  # garbage, or the leader's report (the link counts its tx)
+    def _take_paced_cmd(self, key: str, payload: bytes, now: float) -> None:
+        """Paced mode: keep a vessel's newest command, and how long after its step's start it was taken."""
+        c = self._parse_cmd(key, payload)
+        if c is None or c[1] == 0:  # garbage, or the leader's report (the link counts its tx)
+            return
+        ks, vid, u, r, _ = c
+        self.fp.trace.mark("cmd", ks)
+        # the paced deadline of step ks is dt / speed of wall time after its start
+        self.cmd_delay_s.append(now - (self.wall0 + ks * self.dt / self.fp.speed))
+        if ks >= self.latest_step[vid - 1]:
+            self.latest_step[vid - 1] = ks
+            self.paced_cmds[vid - 1] = u, r
+
+    def _drain_paced(self) -> None:
+        """Take every command in the inbox now (a signal sets the stop flag and is skipped)."""
+        inbox, now = self.fp.inbox, time.perf_counter()
+        while True:
+            try:
+                kind, key, payload, _ = inbox.get_nowait()
+            except queue.Empty:
                 return
-            ks, vid, u, r, _ = c
-            self.fp.trace.mark("cmd", ks)
-            # how long after its step started (wall) a command came: the paced deadline is dt / speed
-            self.cmd_delay_s.append(now - (self.wall0 + ks * self.dt / self.fp.speed))
-            if ks >= self.latest_step[vid - 1]:
-                self.latest_step[vid - 1] = ks
-                self.paced_cmds[vid - 1] = u, r
+            if kind == "cmd":
+                self._take_paced_cmd(key, payload, now)
 
     def _collect_paced(self, k: int, cmds: np.ndarray, wall0: float) -> bool:
         """Wait until step ``k``'s wall-clock end, then take every vessel's newest command; one without a
-        command for ``k`` is late (it keeps its previous one)."""
+        command for ``k`` is late (it keeps its previous one).
+
+        Until every command of step ``k`` is in, the main thread looks into the inbox every
+        ``fleet.paced_poll_s`` (a command's delay is measured to that resolution); then it sleeps
+        to the step's end. One look costs a few microseconds; a callback per command on Zenoh's
+        network thread cost tens (it contends for the GIL).
+        """
         self.wall0 = wall0
         tick_end = wall0 + (k + 1) * self.dt / self.fp.speed
-        remaining = tick_end - time.perf_counter()
-        if remaining > 0 and self.fp.stop.wait(remaining):
-            return False
+        acting = np.array([i for i in range(self.n) if self.faults.acts(i + 1, k)], dtype=np.intp)
+        while True:
+            self._drain_paced()
+            remaining = tick_end - time.perf_counter()
+            if remaining <= 0 or self.fp.stop.is_set():
+                break
+            if np.all(self.latest_step[acting] >= k):  # all in: sleep to the step's end
+                if self.fp.stop.wait(remaining):
+                    return False
+                break
+            if self.fp.stop.wait(min(self.poll_s, remaining)):
+                return False
         if self.fp.stop.is_set():
             return False
-        with self.lock:
-            cmds[:] = self.paced_cmds
-            late = sum(1 for i in range(self.n) if self.latest_step[i] != k and self.faults.acts(i + 1, k))
+        cmds[:] = self.paced_cmds
+        late = int(np.count_nonzero(self.latest_step[acting] != k))
         self._apply_losses(k, cmds)
         if late:
             self.late_steps += 1
