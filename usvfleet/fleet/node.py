@@ -158,9 +158,11 @@ class FleetProcess:
                   f"({', '.join(self.args.data_connect)}) after {timeout_s:g} s", flush=True)
         return False
 
-    def subscribe(self, key: str, kind: str) -> None:
-        """Subscribe ``key``; samples come out of the inbox tagged ``kind``."""
-        self._subs.append(self.inbox.subscribe(key, kind, self.session_for(key)))
+    def subscribe(self, key: str, kind: str, polled: bool = False) -> None:
+        """Subscribe ``key``; samples come out of the inbox tagged ``kind`` (``polled``: out of
+        :meth:`Inbox.poll <usvfleet.fleet.transport.Inbox.poll>` only, and not counted in ``subscriptions``)."""
+        subscribe = self.inbox.subscribe_polled if polled else self.inbox.subscribe
+        self._subs.append(subscribe(key, kind, self.session_for(key)))
         self.declared_keys.append(key)
 
     def subscribe_callback(self, key: str, callback: Any) -> None:

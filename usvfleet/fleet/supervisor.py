@@ -245,9 +245,11 @@ class _ForkedProcess:
         self.returncode: int | None = None
         self._spawner = spawner
 
-    def poll(self) -> int | None:
+    def poll(self, read_reports: bool = True) -> int | None:
+        """The exit code, or None while running; ``read_reports=False`` when the caller has just read them."""
         if self.returncode is None:
-            self._spawner.read_reports(0.0)
+            if read_reports:
+                self._spawner.read_reports(0.0)
             if self.returncode is None and self._spawner.popen.poll() is not None and not pid_alive(self.pid):
                 self.returncode = -signal.SIGKILL
         return self.returncode
@@ -475,9 +477,17 @@ class ProcessGroup:
     def _collect(self) -> list[Child]:
         """Reap exited leaders; return those not reported yet, in exit order."""
         fresh: list[Child] = []
+        if self._spawner is not None:
+            # the spawner's reports once for all its children, not a select() per child (50 vessels polled
+            # every 50 ms made a thousand a second)
+            self._spawner.read_reports(0.0)
         for child in self._children.values():
-            if child.popen.returncode is None and child.popen.poll() is None:
-                continue
+            popen = child.popen
+            if popen.returncode is None:
+                # a forked child exists only with a spawner, whose reports were just read
+                code = popen.poll(read_reports=False) if isinstance(popen, _ForkedProcess) else popen.poll()
+                if code is None:
+                    continue
             if child.name not in self._exit_order:
                 self._exit_order.append(child.name)
                 child.exited_during_shutdown = self._shutting_down or self._shut_down

@@ -1034,6 +1034,13 @@ class Inbox:
     * ``"thread"``: the callback runs in a Python thread that zenoh-python starts
       for each subscriber, then pushes to the queue (one more wake-up per sample).
 
+    A *polled* subscription (:meth:`subscribe_polled`) gets a FIFO channel of
+    its own, read only by :meth:`poll`, never by :meth:`get`: a process that
+    waits on one subscription and reads another whenever it wakes (the link
+    emulator: the tick, then the transmissions that came before it) runs no
+    Python on Zenoh's network thread, which would contend for the GIL with the
+    main thread (and, with one runtime thread, hold up the process's I/O).
+
     Every sample taken out of the inbox is counted in :attr:`received`
     (deliveries to this process).
 
@@ -1062,6 +1069,7 @@ class Inbox:
         self._channel: Any = None
         self._kind = ""
         self.subscribers: list[Any] = []
+        self._polled: list[tuple[Any, str]] = []
         self.received = 0
         self._waiting = False
 
@@ -1084,6 +1092,24 @@ class Inbox:
             sub = session.declare_subscriber(key, handler)
         self.subscribers.append(sub)
         return sub
+
+    def subscribe_polled(self, key: str, kind: str, session: zenoh.Session | None = None) -> Any:
+        """Subscribe ``key`` on a FIFO channel of its own; its samples come out of :meth:`poll` tagged ``kind``."""
+        sub = (session or self.session).declare_subscriber(key, zenoh.handlers.FifoChannel(D.get("fleet.fifo_capacity")))
+        self._polled.append((sub, kind))
+        self.subscribers.append(sub)
+        return sub
+
+    def poll(self) -> list[Item]:
+        """Every sample waiting on the polled subscriptions (in arrival order per subscription); never blocks."""
+        items: list[Item] = []
+        for sub, kind in self._polled:
+            while (sample := sub.try_recv()) is not None:
+                att = sample.attachment
+                items.append((kind, str(sample.key_expr), sample.payload.to_bytes(),
+                              att.to_bytes() if att is not None else None))
+        self.received += len(items)
+        return items
 
     def put(self, item: Item) -> None:
         """Add an item of the process's own (a signal, a control request); not counted as a delivery."""

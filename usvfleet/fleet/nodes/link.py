@@ -67,7 +67,9 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="usvfleet.fleet.nodes.link")
     add_process_args(ap)
     args = ap.parse_args(argv)
-    fp = FleetProcess("link", args, subscriptions=2)
+    # the tick is the inbox's one subscription (a FIFO channel the main thread waits on); the
+    # transmissions are polled each time it wakes
+    fp = FleetProcess("link", args, subscriptions=1)
     try:
         return LinkProcess(fp).run()
     finally:
@@ -95,7 +97,7 @@ class LinkProcess:
         self.fate_log = FateLogWriter(fp.run_dir / "radio.csv")  # appended as fates are decided
         self.checkpoint = Periodic()
         self.controls: list[dict] = []  # run-time control requests, applied at the next step
-        fp.subscribe(fp.keys.radio_tx_all, "tx")
+        fp.subscribe(fp.keys.radio_tx_all, "tx", polled=True)
         fp.subscribe(fp.keys.truth("tick"), "tick")
         self._queryable = fp.session.declare_queryable(fp.keys.control_net, self._on_control, complete=True)
         # the statistics at the viewer's rate (viz.link_stats_period_s of simulation time) while a viewer is
@@ -113,61 +115,26 @@ class LinkProcess:
         self.last_stats = 0.0
         self.stats_period_s = float(defaults.get("viz.link_stats_period_s"))
         self.next_stats_t = 0.0
+        self.stop_tick: tuple[int, float, int] | None = None  # the plant's stop tick, once it came
+        poll_s = float(defaults.get("fleet.fifo_poll_s"))
         fp.announce()
         status = "stopped"
-        stop = None  # the plant's stop tick, once it came
         while not fp.stop.is_set():
-            kind, key, payload, att = fp.inbox.get()
-            if kind == "tx":
-                src = sender_of(key)
-                k = None if att is None or len(att) != STEP.size else STEP.unpack(att)[0]
-                if src is None or src not in self.dsts:
-                    self.transport["tx_unknown_sender"] += 1
-                    continue
-                if k is None:
-                    self.transport["tx_malformed"] += 1
-                    continue
-                self.transport["tx_received"] += 1
-                if k < self.next_k - 1:
-                    # paced mode: its step was already served; to the model at its own send time now
-                    self.transport["tx_late"] += 1
-                    self._send_to_model(k, [(src, payload)])
-                    continue
-                self.pending.setdefault(k, []).append((src, payload))
-                if stop is not None and self._stop_ready(stop):
-                    break
-            elif kind == "tick":
-                try:
-                    if tick_step(payload) == STOP_STEP:
-                        # the last step's transmissions still go to the model (counted as sent, as in-process)
-                        stop = TICK_HEAD.unpack_from(payload)
-                        status = "completed"
-                    else:
-                        tick = unpack_tick(payload, self.n)
-                except WireError:
-                    fp.counters.malformed += 1
-                    continue
-                if stop is not None:
-                    if self._stop_ready(stop):
-                        break
-                    continue
-                if not self.positions:
-                    fp.mark_clock("start")
-                    # direct data path: a vessel announces itself once it reaches this process, but its
-                    # subscription to its step message may still be in flight on its own connection (a
-                    # step message sent before it is in would be lost): wait for it, briefly
-                    if fp.direct and not wait_matching(self.pub_step, _FIRST_STEP_WAIT_S, fp.stop):
-                        print("link: a participant's step subscription had not arrived at the first tick", flush=True)
-                pos = {0: tick.leader_xy}
-                for i in range(self.n):
-                    pos[i + 1] = (float(tick.xy[i, 0]), float(tick.xy[i, 1]))
-                self.positions[tick.k] = pos
-                self.ticks[tick.k] = tick
-                fp.trace.mark("rx", tick.k)
-            elif kind == "control":
-                self.controls.append(payload)
-                continue
+            if self._waiting_for_transmissions():
+                # lockstep: the step (or the end) waits for transmissions still on their way (they travel on
+                # their own connections, the tick on the plant's): look again shortly
+                fp.stop.wait(poll_s)
+                item = None
             else:
+                item = fp.inbox.get()  # the next tick (or a signal)
+            for _kind, key, payload, att in fp.inbox.poll():  # every transmission that came before it
+                self._take_transmission(key, payload, att)
+            if item is not None and item[0] == "tick":
+                self._take_tick(item[2])
+            if self.stop_tick is not None:
+                if self._stop_ready(self.stop_tick):
+                    status = "completed"
+                    break
                 continue
             self._serve_ready()
         fp.mark_clock("stop")
@@ -178,6 +145,59 @@ class LinkProcess:
                           "transport": {**self.transport, "malformed": fp.counters.malformed},
                           "events": self.events, "declared_keys": fp.declared_keys})
         return 0
+
+    def _take_transmission(self, key: str, payload: bytes, att: bytes | None) -> None:
+        src = sender_of(key)
+        k = None if att is None or len(att) != STEP.size else STEP.unpack(att)[0]
+        if src is None or src not in self.dsts:
+            self.transport["tx_unknown_sender"] += 1
+            return
+        if k is None:
+            self.transport["tx_malformed"] += 1
+            return
+        self.transport["tx_received"] += 1
+        if k < self.next_k - 1:
+            # paced mode: its step was already served; to the model at its own send time now
+            self.transport["tx_late"] += 1
+            self._send_to_model(k, [(src, payload)])
+            return
+        self.pending.setdefault(k, []).append((src, payload))
+
+    def _take_tick(self, payload: bytes) -> None:
+        fp = self.fp
+        try:
+            if tick_step(payload) == STOP_STEP:
+                # the last step's transmissions still go to the model (counted as sent, as in-process)
+                self.stop_tick = TICK_HEAD.unpack_from(payload)
+                return
+            tick = unpack_tick(payload, self.n)
+        except WireError:
+            fp.counters.malformed += 1
+            return
+        if self.stop_tick is not None:
+            return
+        if not self.positions:
+            fp.mark_clock("start")
+            # direct data path: a vessel announces itself once it reaches this process, but its
+            # subscription to its step message may still be in flight on its own connection (a
+            # step message sent before it is in would be lost): wait for it, briefly
+            if fp.direct and not wait_matching(self.pub_step, _FIRST_STEP_WAIT_S, fp.stop):
+                print("link: a participant's step subscription had not arrived at the first tick", flush=True)
+        pos = {0: tick.leader_xy}
+        for i in range(self.n):
+            pos[i + 1] = (float(tick.xy[i, 0]), float(tick.xy[i, 1]))
+        self.positions[tick.k] = pos
+        self.ticks[tick.k] = tick
+        fp.trace.mark("rx", tick.k)
+
+    def _waiting_for_transmissions(self) -> bool:
+        """Lockstep: whether the next step (or the end) is held up by transmissions not in yet."""
+        if not self.fp.lockstep:
+            return False
+        if self.stop_tick is not None:
+            return len(self.pending.get(self.next_k - 1, ())) < self.stop_tick[2]
+        tick = self.ticks.get(self.next_k)
+        return tick is not None and tick.k > 0 and len(self.pending.get(tick.k - 1, ())) < tick.tx_prev
 
     def _on_control(self, query) -> None:
         """Run-time control (``usvfleet net ...``): validate now, apply at the next step."""
@@ -194,7 +214,7 @@ class LinkProcess:
             text = format_validation_error(err) if isinstance(err, ValidationError) else str(err)  # one line each
             query.reply(self.fp.keys.control_net, json.dumps({"ok": False, "error": text}).encode())
             return
-        self.fp.inbox.put(("control", "", raw, None))
+        self.controls.append(raw)  # applied by the main thread at the next step (list.append is atomic)
         query.reply(self.fp.keys.control_net, json.dumps({"ok": True, "effective_step": self.next_k}).encode())
 
     def _apply_controls(self, t: float) -> None:
