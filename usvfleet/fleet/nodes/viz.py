@@ -47,7 +47,9 @@ def main(argv: list[str] | None = None) -> int:
         os.nice(int(defaults.get("viz.nice")))
     except OSError:
         pass
-    fp = FleetProcess("viz", args, subscriptions=4)
+    # truth frames are the inbox's one subscription (a FIFO channel it waits on); triggers, link statistics
+    # and events are polled each time it wakes: no Python on Zenoh's network thread, no GIL contention
+    fp = FleetProcess("viz", args, subscriptions=1)
     viz = None
     try:
         options = ViewerOptions.from_args(args, default_rrd=fp.run_dir / "recording.rrd")
@@ -57,11 +59,10 @@ def main(argv: list[str] | None = None) -> int:
         # mid-run leaves what it had, and a viewer can join from the first step
         viz = RunViz(fp.scenario, options, run_name=fp.run_dir.name, fp=fp.params)
         fp.subscribe(fp.keys.truth("frame"), "tick")
-        fp.subscribe(fp.keys.stats("trigger/*"), "trigger")
-        fp.subscribe(fp.keys.stats("link"), "link")
-        fp.subscribe(fp.keys.events, "event")
+        fp.subscribe(fp.keys.stats("trigger/*"), "trigger", polled=True)
+        fp.subscribe(fp.keys.stats("link"), "link", polled=True)
+        fp.subscribe(fp.keys.events, "event", polled=True)
         fp.announce()
-        n = fp.params.n
         done = False
         link_state: dict[str, str] | None = None
         # the recording reaches the file at least this often. Every flush is one chunk per entity, built
@@ -74,44 +75,18 @@ def main(argv: list[str] | None = None) -> int:
         while not done and not fp.stop.is_set():
             if checkpoint.due():
                 viz.flush()
-            batch = [fp.inbox.get()]
+            frames = [fp.inbox.get()]
             fp.mark_clock("start")  # first sample: the clock runs (only the first call counts)
             while True:  # drain what is queued
                 try:
-                    batch.append(fp.inbox.get_nowait())
+                    frames.append(fp.inbox.get_nowait())
                 except queue.Empty:
                     break
-            ticks = [b for b in batch if b[0] == "tick"]
-            for item in batch:
-                kind, key, payload, _ = item
-                try:
-                    if kind == "trigger":
-                        k, t, ix, iy = TRIGGER.unpack(payload)
-                        vid = sender_of(key)
-                        if vid is not None:
-                            viz.trigger(t, vid, (ix, iy), step=k)
-                    elif kind == "link":
-                        d = json.loads(payload)
-                        link_state = d.get("link_state") or None
-                        viz.link_stats(float(d["t_s"]), d["counters"])
-                    elif kind == "event":
-                        d = json.loads(payload)
-                        viz.event(float(d["t_s"]), str(d["text"]), str(d.get("level", "INFO")))
-                    elif kind == "tick":  # every frame: the plant already sends only the due ones
-                        k, t, _tx = TICK_HEAD.unpack_from(payload)
-                        if k == STOP_STEP:
-                            done = True
-                            continue
-                        if not viz.state_due(float(t)):
-                            continue  # decimated: not decoded at all
-                        tick = unpack_tick(payload, n)
-                        viz.state(int(k), float(t), tick.xy.copy(), tick.psi.copy(), tick.leader_xy, link_state)
-                except (struct.error, ValueError, KeyError, TypeError, WireError) as err:
-                    fp.counters.malformed += 1
-                    if fp.counters.malformed <= 3:
-                        print(f"viz: dropped a malformed {kind} sample: {err!r}", flush=True)
-            if any(b[0] == "tick" and TICK_HEAD.unpack_from(b[2])[0] == STOP_STEP for b in ticks if len(b[2]) >= TICK_HEAD.size):
-                done = True
+            # what came on the other subscriptions since the last wake-up, then the frames
+            for item in fp.inbox.poll() + frames:
+                link_state, done = _take(viz, fp, item, link_state, done)
+        for item in fp.inbox.poll():  # triggers, statistics and events that came with the last frame
+            link_state, done = _take(viz, fp, item, link_state, done)
         fp.mark_clock("stop")
         st = viz.log.stats
         print(f"viz: {st.states_in} truth frames in, {st.map_frames} map and {st.scalar_frames} scalar frames logged, "
@@ -127,6 +102,37 @@ def main(argv: list[str] | None = None) -> int:
         if viz is not None:
             viz.close()
         fp.close()
+
+
+def _take(viz, fp: FleetProcess, item, link_state: dict[str, str] | None,
+          done: bool) -> tuple[dict[str, str] | None, bool]:
+    """Log one sample; returns the link states to draw on the next map frame and whether the run is over."""
+    kind, key, payload, _ = item
+    try:
+        if kind == "trigger":
+            k, t, ix, iy = TRIGGER.unpack(payload)
+            vid = sender_of(key)
+            if vid is not None:
+                viz.trigger(t, vid, (ix, iy), step=k)
+        elif kind == "link":
+            d = json.loads(payload)
+            link_state = d.get("link_state") or None
+            viz.link_stats(float(d["t_s"]), d["counters"])
+        elif kind == "event":
+            d = json.loads(payload)
+            viz.event(float(d["t_s"]), str(d["text"]), str(d.get("level", "INFO")))
+        elif kind == "tick" and not done:  # every frame: the plant already sends only the due ones
+            k, t, _tx = TICK_HEAD.unpack_from(payload)
+            if k == STOP_STEP:
+                return link_state, True
+            if viz.state_due(float(t)):  # decimated: otherwise not decoded at all
+                tick = unpack_tick(payload, fp.params.n)
+                viz.state(int(k), float(t), tick.xy.copy(), tick.psi.copy(), tick.leader_xy, link_state)
+    except (struct.error, ValueError, KeyError, TypeError, WireError) as err:
+        fp.counters.malformed += 1
+        if fp.counters.malformed <= 3:
+            print(f"viz: dropped a malformed {kind} sample: {err!r}", flush=True)
+    return link_state, done
 
 
 if __name__ == "__main__":
