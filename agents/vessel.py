@@ -488,12 +488,38 @@ class LeaderBeacon:
         self.messages_sent = 0
         self.bits_sent = 0
 
+    def _value(self, vx_mps: float, vy_mps: float) -> tuple:
+        if self.raw:
+            return (vx_mps, vy_mps)
+        return (quantize_index(vx_mps, self.v0, self.levels), quantize_index(vy_mps, self.v0, self.levels))
+
+    def next_broadcast_step(self, after_step: int, dt_s: float, n_steps: int, velocity) -> int:
+        """First step after ``after_step`` at which :meth:`step` will broadcast; ``n_steps`` if none.
+
+        The beacon's state changes only when it broadcasts, and its input is the
+        leader's own path, so its schedule can be known ahead: a process running
+        it needs the clock only at its broadcast steps.
+
+        Parameters
+        ----------
+        after_step : int
+            The current step.
+        dt_s : float
+            Step length (s); step j is at ``j * dt_s``, as on the plant's clock.
+        n_steps : int
+            Steps of the run (the last one is ``n_steps - 1``).
+        velocity : callable
+            ``velocity(t_s) -> (vx_mps, vy_mps)``, the leader's path velocity.
+        """
+        for j in range(after_step + 1, n_steps):
+            t_s = j * dt_s
+            if self.strategy.leader_sends(self.last_sent_s, t_s, self._value(*velocity(t_s)), self.last, self.period_s):
+                return j
+        return n_steps
+
     def step(self, t_s: float, vx_mps: float, vy_mps: float) -> bytes | None:
         """Payload to broadcast at ``t_s`` given the leader velocity, or None."""
-        if self.raw:
-            value: tuple = (vx_mps, vy_mps)
-        else:
-            value = (quantize_index(vx_mps, self.v0, self.levels), quantize_index(vy_mps, self.v0, self.levels))
+        value = self._value(vx_mps, vy_mps)
         if not self.strategy.leader_sends(self.last_sent_s, t_s, value, self.last, self.period_s):
             return None
         if self.encoder is None:

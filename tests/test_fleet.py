@@ -116,9 +116,12 @@ def test_processes_report_clock_phase_cpu_and_deliveries_per_step(lockstep_runs)
         assert p["cpu_s"] >= p["cpu_clock_s"] and p["cpu_startup_shutdown_s"] >= 0.0, name
     fleet = procs["fleet"]
     assert fleet["complete"] and fleet["steps"] == summary["steps"]
-    # one tick to the link and the viewer, one step message per vessel and the leader, one command each:
-    # 2N + 4, plus the radio messages, sensing queries and statistics that exist
-    assert 2 * n + 4 <= fleet["deliveries_per_step"] < 2 * n + 6
+    # one tick to the link, one step message and one command per vessel: 2N + 1, plus the viewer's frame
+    # every few steps, the leader's wake-ups at its broadcasts only, the radio messages, sensing queries and
+    # statistics that exist
+    assert 2 * n + 1 <= fleet["deliveries_per_step"] < 2 * n + 3
+    # the leader is woken at its broadcast steps only
+    assert summary["leader"]["wake_ups"] == summary["leader"]["messages_sent"] < summary["steps"] / 2
     for i in range(1, n + 1):  # a vessel gets one step message per step, plus its sensing replies
         got = procs[f"vessel-{i}"]["deliveries_clock"]
         assert summary["steps"] <= got <= summary["steps"] + 2 * summary[str(i)]["triggers"]

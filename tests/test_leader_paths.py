@@ -45,3 +45,24 @@ def test_scenario_fields():
         data["leader"] = bad
         with pytest.raises(S.ScenarioError, match=field):
             S.validate_data(data)
+
+
+@pytest.mark.parametrize("strategy", ["self-triggered", "self-triggered-lt", "event-triggered", "periodic-index",
+                                      "periodic-raw"])
+@pytest.mark.parametrize("path", ["sine", "circle", "line"])
+def test_beacon_knows_its_next_broadcast_step(strategy, path):
+    """The fleet's leader is woken only at the steps next_broadcast_step names: stepping the beacon every
+    step (the in-process runtime) must broadcast at exactly those steps, and never in between."""
+    from usvfleet.agents.vessel import LeaderBeacon
+
+    lp = LeaderPath(kind=path, speed_mps=1.0, radius_m=15.0, amplitude_m=5.0, rate_radps=0.2)
+    dt, n_steps = 0.05, 600
+    every, ahead = LeaderBeacon(0.5, 9, strategy, 0.5, 2.0), LeaderBeacon(0.5, 9, strategy, 0.5, 2.0)
+    sent = [k for k in range(n_steps) if every.step(k * dt, *lp.velocity(k * dt)) is not None]
+    woken, k = [], 0
+    while k < n_steps:
+        woken.append(k)
+        assert ahead.step(k * dt, *lp.velocity(k * dt)) is not None, k
+        k = ahead.next_broadcast_step(k, dt, n_steps, lp.velocity)
+    assert woken == sent and len(sent) >= 1
+    assert ahead.bits_sent == every.bits_sent

@@ -82,6 +82,7 @@ class _VesselFinal(_Final):
 class _LeaderFinal(_Final):
     messages_sent: int | None = None
     bits_sent: int | None = None
+    wake_ups: int | None = None  # steps at which the link emulator woke it (its broadcast steps)
 
 
 class _LinkFinal(_Final):
@@ -949,7 +950,8 @@ def build_summary(sc: S.Scenario, out: Path, collector: Collector | None, status
         if not f:
             s["lost"] = True  # no final figures: the process died
     lf = finals.get("leader", {})
-    summary["leader"] = {"messages_sent": lf.get("messages_sent"), "bits_sent": lf.get("bits_sent")}
+    summary["leader"] = {"messages_sent": lf.get("messages_sent"), "bits_sent": lf.get("bits_sent"),
+                         "wake_ups": lf.get("wake_ups")}
     link = finals.get("link", {})
     summary["network"] = link.get("network", {})
     summary["environment"] = environment_summary(sc)

@@ -797,7 +797,7 @@ class Keys:
                 "watch": [self.alive("viz")],  # its statistics at the viewer's rate only while one is there
             }
         elif name == "leader":
-            table = {"publish": [self.radio_tx(0), self.cmd(0)], "subscribe": [self.step(0)]}
+            table = {"publish": [self.radio_tx(0)], "subscribe": [self.step(0)]}
         elif name.startswith("vessel-") and name[len("vessel-"):].isdigit():
             v = int(name[len("vessel-"):])
             if not 1 <= v <= n:

@@ -1,14 +1,21 @@
 """Wire formats of the fleet runtime: every message on every key, in one table.
 
-One lockstep step k costs 2N + 4 deliveries plus the radio transmissions that
-exist (N vessels; ``bench/bench_limit.py`` counts them on a running fleet)::
+One lockstep step k costs 2N + 1 deliveries plus the radio transmissions that
+exist and a viewer's frame every few steps (N vessels; ``bench/bench_limit.py``
+counts them on a running fleet)::
 
-    plant --truth/tick--> link               truth + on-board data of step k, radio tx count of step k-1
+    plant --truth/tick--> link               truth + on-board data of step k, the vessels' radio tx count of step k-1
     plant --truth/frame-> viz                the same, every viz.scalar_period_s of simulation time only
     link  --step/<i>----> vessel i           its on-board data + every radio delivery of step k
-    link  --step/0------> leader             the clock
-    vessel i / leader --radio/tx/<i>--> link (only when it transmits, before its command)
-    vessel i / leader --cmd/<i>-------> plant
+    vessel i --radio/tx/<i>--> link          (only when it transmits, before its command)
+    vessel i --cmd/<i>-------> plant
+    link  --step/0------> leader             the clock, at the leader's broadcast steps only
+    leader --radio/tx/0--> link              its broadcast, and the step of its next one
+
+The leader's beacon depends on nothing but the leader's own path, so at each
+broadcast it knows its next one (``LeaderBeacon.next_broadcast_step``); the link
+emulator wakes it at that step only and, in lockstep, serves the next step once
+its answer is in. Between broadcasts the leader costs no message at all.
 
 Paths (``fleet.data_path``): by default every message above except the
 viewer's ``truth/frame`` travels on the direct data path, peer to peer: each
@@ -32,24 +39,26 @@ Wire formats (little endian, ``struct``), all on keys of :class:`usvfleet.fleet.
 ================== ============================ ==========================================
 key                format                       fields
 ================== ============================ ==========================================
-truth/tick         ``<QdI`` + f64 x (2 + 6N)    k, t, radio tx count of step k-1 (vessels and leader),
+truth/tick         ``<QdI`` + f64 x (2 + 6N)    k, t, radio tx count of the vessels at step k-1,
                                                 leader x y, x y psi per vessel, u v r per vessel
 truth/frame        as truth/tick                the viewer's copy, at the steps where
                                                 ``t >= previous frame + viz.scalar_period_s``
 step/<i>, i >= 1   ``<Qd4dH`` + deliveries      k, t, u, v, r, psi of vessel i, number of deliveries m;
                                                 then m times ``<HH`` sender, length + payload bytes,
                                                 in the step's delivery order
-step/0             ``<Qd``                      k, t (the leader's clock)
+step/0             ``<Qd``                      k, t (the leader's clock, at its broadcast steps)
 cmd/<i>, i >= 1    ``<QddI``                    k, u_r, r_r (otter model: tau_X N, tau_N N m), radio tx count
                                                 of vessel i at step k (at most N: the index and requests)
-cmd/0              ``<QddI``                    k, 0, 0, radio tx count of the leader at step k (lockstep only)
 sense/<i>          reply f64 x 2 (n_i + l_i)    body-frame neighbour offsets then the leader's (m)
 radio/tx/<i>       codec bytes                  the index pair (2 bytes), or a change-code message
                                                 (1 or 2 bytes: 1, 3 or 10 information bits, an end
                                                 bit, zero padding), or (``self-triggered-lt``) a
                                                 request: a spare word of the full pair's width addressed
                                                 to one neighbour, sent after the index; attachment
-                                                ``<Q`` = step of sending
+                                                ``<Q`` = step of sending. The leader's (radio/tx/0):
+                                                its broadcast, or empty when it has none; attachment
+                                                ``<QQ`` = step of sending, step of its next broadcast
+                                                (``n_steps``: none)
 stats/trigger/<i>  ``<Qdii``                    k, t, index x, index y (raw strategy: 0, 0)
 stats/clock        JSON                         ``{"phase": "start" | "stop", "steps": ...}`` (the plant)
 stats/final/<name> JSON                         a process's final figures
@@ -61,8 +70,7 @@ message of the run's codec never goes on the air (``transport.tx_unframed``).
 
 ``k = STOP_STEP`` on truth/tick and truth/frame (header only, with the last step's tx count) and on step/<i>
 tells every process that the run is over.
-In paced mode the same messages flow, except the leader's report ``cmd/0``
-(nobody waits for it): 2N + 2 deliveries per step plus the radio. The plant
+In paced mode the same messages flow. The plant
 does not wait for commands (one missing at the step's wall-clock end is late)
 and looks for them every ``fleet.paced_poll_s`` until all are in; the link serves each
 tick as it comes with the transmissions that have arrived.
@@ -83,6 +91,7 @@ LEADER_STEP = struct.Struct("<Qd")
 DELIVERY = struct.Struct("<HH")  # sender, payload length
 CMD = struct.Struct("<QddI")
 STEP = struct.Struct("<Q")
+LEADER_TX = struct.Struct("<QQ")  # the leader's radio/tx/0 attachment: step of sending, its next broadcast step
 TRIGGER = struct.Struct("<Qdii")
 
 

@@ -13,8 +13,9 @@ step made). For step k it
 2. applies the schedule and publishes to every vessel i one message
    ``step/<i>``: its own on-board data of step k (relayed unchanged, never a
    position) and every radio message the model delivers to it at step k
-   (payload unchanged or corrupted by the model); and ``step/0`` (the clock)
-   to the leader.
+   (payload unchanged or corrupted by the model); and, at the leader's
+   broadcast steps only, ``step/0`` (the clock) to the leader, whose answer
+   names its next broadcast step.
 
 In lockstep it serves step k once the tick of step k is in and exactly the
 announced number of transmissions of step k-1 have arrived (carried by
@@ -47,6 +48,7 @@ from usvfleet.fleet.node import FleetProcess, add_process_args, run_main
 from usvfleet.fleet.transport import wait_matching
 from usvfleet.fleet.wire import (
     LEADER_STEP,
+    LEADER_TX,
     STEP,
     STOP_STEP,
     TICK_HEAD,
@@ -116,6 +118,11 @@ class LinkProcess:
         self.stats_period_s = float(defaults.get("viz.link_stats_period_s"))
         self.next_stats_t = 0.0
         self.stop_tick: tuple[int, float, int] | None = None  # the plant's stop tick, once it came
+        self.vessel_tx: dict[int, int] = {}  # send step -> vessels' transmissions in (the tick announces them)
+        # the leader is woken (step/0) only at its broadcast steps: the next one (None while its answer to a
+        # wake-up is awaited), and (lockstep) the step of the wake-up whose answer the next step waits for
+        self.leader_due: int | None = 0
+        self.leader_woken: int | None = None
         poll_s = float(defaults.get("fleet.fifo_poll_s"))
         fp.announce()
         status = "stopped"
@@ -148,13 +155,24 @@ class LinkProcess:
 
     def _take_transmission(self, key: str, payload: bytes, att: bytes | None) -> None:
         src = sender_of(key)
-        k = None if att is None or len(att) != STEP.size else STEP.unpack(att)[0]
         if src is None or src not in self.dsts:
             self.transport["tx_unknown_sender"] += 1
             return
-        if k is None:
-            self.transport["tx_malformed"] += 1
-            return
+        if src == 0:  # the leader: the step of sending and its next broadcast step
+            if att is None or len(att) != LEADER_TX.size:
+                self.transport["tx_malformed"] += 1
+                return
+            k, self.leader_due = LEADER_TX.unpack(att)
+            if self.leader_woken == k:
+                self.leader_woken = None
+            if not payload:  # woken with nothing to send (paced, late)
+                return
+        else:
+            k = None if att is None or len(att) != STEP.size else STEP.unpack(att)[0]
+            if k is None:
+                self.transport["tx_malformed"] += 1
+                return
+            self.vessel_tx[k] = self.vessel_tx.get(k, 0) + 1
         self.transport["tx_received"] += 1
         if k < self.next_k - 1:
             # paced mode: its step was already served; to the model at its own send time now
@@ -195,9 +213,14 @@ class LinkProcess:
         if not self.fp.lockstep:
             return False
         if self.stop_tick is not None:
-            return len(self.pending.get(self.next_k - 1, ())) < self.stop_tick[2]
+            return not self._step_complete(self.next_k - 1, self.stop_tick[2])
         tick = self.ticks.get(self.next_k)
-        return tick is not None and tick.k > 0 and len(self.pending.get(tick.k - 1, ())) < tick.tx_prev
+        return tick is not None and tick.k > 0 and not self._step_complete(tick.k - 1, tick.tx_prev)
+
+    def _step_complete(self, k: int, vessel_tx: int) -> bool:
+        """Lockstep: whether step ``k``'s transmissions are all in (the vessels' ``vessel_tx``, announced by
+        the plant, and the leader's answer if it was woken)."""
+        return self.vessel_tx.get(k, 0) >= vessel_tx and self.leader_woken is None
 
     def _on_control(self, query) -> None:
         """Run-time control (``usvfleet net ...``): validate now, apply at the next step."""
@@ -235,7 +258,7 @@ class LinkProcess:
                 tick = self.ticks.get(self.next_k)
                 if tick is None:
                     return
-                if tick.k > 0 and len(self.pending.get(tick.k - 1, ())) < tick.tx_prev:
+                if tick.k > 0 and not self._step_complete(tick.k - 1, tick.tx_prev):
                     return  # transmissions of step k-1 still in flight below the emulator
             else:  # paced: the newest tick; ticks that arrived together are served as one
                 tick = self.ticks[max(self.ticks)]
@@ -245,7 +268,7 @@ class LinkProcess:
     def _stop_ready(self, stop: tuple[int, float, int]) -> bool:
         """Whether the run can end: (lockstep) the last step's transmissions are in; then stop everyone."""
         _, t, tx_last = stop
-        if self.fp.lockstep and len(self.pending.get(self.next_k - 1, ())) < tx_last:
+        if self.fp.lockstep and not self._step_complete(self.next_k - 1, tx_last):
             return False
         for ks in sorted(self.pending):
             self._send_to_model(ks, self.pending.pop(ks))
@@ -270,6 +293,8 @@ class LinkProcess:
         t = tick.t_s
         for ks in sorted(s for s in self.pending if s < k):
             self._send_to_model(ks, self.pending.pop(ks))
+        for ks in [s for s in self.vessel_tx if s < k]:
+            del self.vessel_tx[ks]
         for old in [s for s in self.positions if s < k - 1]:
             del self.positions[old]
         self._apply_controls(t)
@@ -280,7 +305,9 @@ class LinkProcess:
         for d in self.model.deliver_due(t):
             inbox[d.dst].append((d.src, d.payload))
             self.transport["rx_published"] += 1
-        self.pub_step[0].put(LEADER_STEP.pack(k, t))
+        if self.leader_due is not None and k >= self.leader_due:  # the leader's broadcast step (or later: paced)
+            self.pub_step[0].put(LEADER_STEP.pack(k, t))
+            self.leader_due, self.leader_woken = None, k
         # Python floats once per step, not numpy scalars one by one (a third of the fan-out's own time)
         onboard, psi = tick.onboard.tolist(), tick.psi.tolist()
         for i in range(1, self.n + 1):

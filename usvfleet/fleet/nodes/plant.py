@@ -8,11 +8,12 @@ and for the viewer); it serves ``sense/<i>`` queries with body-frame relative
 measurements; it applies the commands ``cmd/<i>`` over ``[t_k, t_k + dt)``
 (the protocol is in :mod:`usvfleet.fleet.wire`).
 
-* lockstep: step k+1 starts only when every vessel's command and the leader's
-  report (``cmd/0``) for step k have arrived (deterministic; as fast as the
-  machine allows). The tick of step k+1 tells the link emulator how many
-  radio transmissions step k made, so that it delivers step k+1 only once all
-  of them are in.
+* lockstep: step k+1 starts only when every vessel's command for step k has
+  arrived (deterministic; as fast as the machine allows). The tick of step k+1
+  tells the link emulator how many radio transmissions the vessels made at
+  step k, so that it delivers step k+1 only once all of them are in (the
+  leader, woken by the link emulator at its broadcast steps only, answers it
+  directly).
 * paced: steps start at ``k dt / speed`` of wall time; a vessel whose command
   for step k has not arrived keeps its previous command and the step counts as late.
 
@@ -104,7 +105,7 @@ class PlantProcess:
                 lambda q, i=i: self._serve_sense(q, i), indirect=False), complete=True)
             for i in range(1, self.n + 1)
         ]
-        # the vessels' commands and the leader's report (cmd/0), read from the inbox (a FIFO channel: the
+        # the vessels' commands, read from the inbox (a FIFO channel: the
         # network thread hands each sample over without the GIL; the main thread reads them in a batch)
         fp.subscribe(keys.cmd_all, "cmd")
         if not fp.lockstep:
@@ -238,20 +239,20 @@ class PlantProcess:
         # a command the plant cannot apply (non-finite values; more radio transmissions in a step than a
         # vessel can make -- its index and one request per other vessel -- which the link emulator would
         # wait for in vain) is counted and dropped like garbage
-        if vid is None or not 0 <= vid <= self.n or not (math.isfinite(u) and math.isfinite(r)) or ntx > self.n:
+        if vid is None or not 1 <= vid <= self.n or not (math.isfinite(u) and math.isfinite(r)) or ntx > self.n:
             self.fp.counters.malformed += 1
             return None
         return k, vid, u, r, ntx
 
     def _collect_lockstep(self, k: int, cmds: np.ndarray, wall0: float) -> bool:
-        """Wait until every vessel's command and the leader's report of step ``k`` have arrived.
+        """Wait until the command of step ``k`` of every vessel that acts at it has arrived.
 
         The wait blocks on the inbox (a signal ends it); a run whose clock
         stops is failed by the launcher's stall watch (``fleet.stall_s``).
         """
         got = self.pending.pop(k, {})
-        # the leader (0) and every vessel that acts at step k ([faults]: not killed, not frozen)
-        expected = {0} | {i for i in range(1, self.n + 1) if self.faults.acts(i, k)}
+        # every vessel that acts at step k ([faults]: not killed, not frozen)
+        expected = {i for i in range(1, self.n + 1) if self.faults.acts(i, k)}
         while not expected <= set(got):
             if self.fp.stop.is_set():
                 return False
@@ -259,13 +260,11 @@ class PlantProcess:
             if c is None:
                 continue
             ks, vid, u, r, ntx = c
-            if vid:
-                self.fp.trace.mark("cmd", ks)
+            self.fp.trace.mark("cmd", ks)
             (got if ks == k else self.pending.setdefault(ks, {}))[vid] = (u, r, ntx)
         self.tx_prev = 0
         for vid, (u, r, ntx) in got.items():
-            if vid:
-                cmds[vid - 1, 0], cmds[vid - 1, 1] = u, r
+            cmds[vid - 1, 0], cmds[vid - 1, 1] = u, r
             self.tx_prev += ntx
         self._apply_losses(k, cmds)
         return True
@@ -279,7 +278,7 @@ class PlantProcess:
     def _take_paced_cmd(self, key: str, payload: bytes, now: float) -> None:
         """Paced mode: keep a vessel's newest command, and how long after its step's start it was taken."""
         c = self._parse_cmd(key, payload)
-        if c is None or c[1] == 0:  # garbage, or the leader's report (the link counts its tx)
+        if c is None:  # garbage
             return
         ks, vid, u, r, _ = c
         self.fp.trace.mark("cmd", ks)

@@ -29,9 +29,10 @@ import struct
 from usvfleet.config import defaults as D
 from usvfleet.config.builder import build_agent, build_leader
 from usvfleet.config.faults import FaultSchedule
+from usvfleet.config.scenario import n_steps_of
 from usvfleet.errors import RunError
 from usvfleet.fleet.node import FleetProcess, add_process_args, run_main
-from usvfleet.fleet.wire import CMD, LEADER_STEP, STEP, STOP_STEP, TRIGGER, WireError, unpack_step
+from usvfleet.fleet.wire import CMD, LEADER_STEP, LEADER_TX, STEP, STOP_STEP, TRIGGER, WireError, unpack_step
 from usvfleet.plant.sensors import RelativeMeasurement
 
 
@@ -195,16 +196,27 @@ def run_vessel(fp: FleetProcess, vid: int) -> int:
 
 
 def run_leader(fp: FleetProcess) -> int:
+    """The virtual leader's beacon, woken by the link emulator only at its broadcast steps.
+
+    The beacon's input is the leader's own path, so at each broadcast it
+    computes its next one (:meth:`~usvfleet.agents.vessel.LeaderBeacon.next_broadcast_step`)
+    and says so in the attachment (``LEADER_TX``: the step, the next step); the
+    link emulator sends ``step/0`` at that step and, in lockstep, serves the
+    next step only once the leader's answer is in. Between broadcasts neither
+    sends anything (the in-process runtime steps the same beacon every step: the
+    same broadcasts at the same steps).
+    """
     from usvfleet.config.builder import leader_path
 
     sc = fp.scenario
     beacon = build_leader(sc)
     path = leader_path(sc.leader)
+    n_steps = n_steps_of(sc)
     keys = fp.keys
     fp.subscribe(keys.step(0), "step")
     pub_tx = fp.publisher(keys.radio_tx(0))
-    pub_report = fp.publisher(keys.cmd(0))
-    if not fp.wait_data_path([pub_tx, pub_report]):
+    wake_ups = 0
+    if not fp.wait_data_path([pub_tx]):
         return 0 if fp.stop.is_set() else 1
     fp.announce()
     while not fp.stop.is_set():
@@ -219,17 +231,16 @@ def run_leader(fp: FleetProcess) -> int:
         if k == STOP_STEP:
             break
         fp.mark_clock("start")
+        wake_ups += 1
         vx, vy = path.velocity(t)
         out = beacon.step(t, vx, vy)
-        if out is not None:
-            pub_tx.put(out, attachment=STEP.pack(k))
-        # the plant waits for this report in lockstep; it tells the link how many transmissions to expect.
-        # A paced plant and link wait for nobody: the report would be one delivery per step for nothing
-        if fp.lockstep:
-            pub_report.put(CMD.pack(k, 0.0, 0.0, 0 if out is None else 1))
+        nxt = beacon.next_broadcast_step(k, sc.dt_s, n_steps, path.velocity)
+        # an empty payload is no transmission (a paced leader woken late may have nothing to send), only
+        # its next broadcast step
+        pub_tx.put(out if out is not None else b"", attachment=LEADER_TX.pack(k, nxt))
     fp.mark_clock("stop")
     fp.publish_final({"name": "leader", "messages_sent": beacon.messages_sent, "bits_sent": beacon.bits_sent,
-                      "declared_keys": fp.declared_keys})
+                      "wake_ups": wake_ups, "declared_keys": fp.declared_keys})
     return 0
 
 
