@@ -155,9 +155,6 @@ class LinkProcess:
 
     def _take_transmission(self, key: str, payload: bytes, att: bytes | None) -> None:
         src = sender_of(key)
-        if src is None or src not in self.dsts:
-            self.transport["tx_unknown_sender"] += 1
-            return
         if src == 0:  # the leader: the step of sending and its next broadcast step
             if att is None or len(att) != LEADER_TX.size:
                 self.transport["tx_malformed"] += 1
@@ -165,8 +162,11 @@ class LinkProcess:
             k, self.leader_due = LEADER_TX.unpack(att)
             if self.leader_woken == k:
                 self.leader_woken = None
-            if not payload:  # woken with nothing to send (paced, late)
+            if not payload or src not in self.dsts:  # woken with nothing to send (paced, late), or nobody hears it
                 return
+        elif src is None or src not in self.dsts:
+            self.transport["tx_unknown_sender"] += 1
+            return
         else:
             k = None if att is None or len(att) != STEP.size else STEP.unpack(att)[0]
             if k is None:
