@@ -10,14 +10,15 @@ Prints, measured in this one run on this machine:
    path (``fleet.data_path``), with the fleet's Zenoh settings and receive
    path (``bench/bench_transport.py``);
 2. the in-process runtime on the paper scenario: real-time factor and compute
-   per step;
+   per step, without and with the recording the fleet's viz process writes;
 3. the fleet runtime on the paper scenario in lockstep, with the viz process
    and a recording, then without the viz process: real-time factor of the
    clock phase, CPU per step of every process together (router and launcher
    included, clock phase only, from ``summary.json``), deliveries per step,
    start-up + shutdown wall time;
 4. the ratio CPU per step / (deliveries per step x ping-pong cost per message
-   of their path + in-process compute per step) (target <= 1.3) and the real-time factor
+   of their path + in-process compute per step) (target <= 1.3; for the runs with
+   viz also against the in-process compute with the same recording) and the real-time factor
    with viz over without (target >= 0.9), per pair of runs (``--pairs``, in
    the order AB, BA, ...: the speed of a shared VM drifts) and their
    geometric mean;
@@ -57,6 +58,9 @@ from usvfleet.config.formations import generate  # noqa: E402
 from usvfleet.fleet.launcher import launch  # noqa: E402
 from usvfleet.fleet.trace import STAGES, chain_latency  # noqa: E402
 from usvfleet.inproc import simulate  # noqa: E402
+from usvfleet.output.inproc_viz import InprocViz  # noqa: E402
+from usvfleet.output.runviz import RunViz  # noqa: E402
+from usvfleet.viz.cli import ViewerOptions  # noqa: E402
 
 
 class NoViewer:
@@ -131,6 +135,17 @@ def main(argv: list[str] | None = None) -> int:
     compute_ms = 1e3 * inproc_cpu / steps  # CPU, not wall: on a loaded machine the wall time is mostly waiting
     print(f"in-process paper         {args.duration / inproc_wall:6.1f}x real time, compute {compute_ms:.3f} ms/step "
           f"of CPU")
+    # the same run with the fleet's recording (the viz process's logger, to a file): the compute a run with
+    # viz + rrd has in any runtime
+    with tempfile.TemporaryDirectory() as d:
+        recorder = InprocViz(RunViz(paper, ViewerOptions(rrd=Path(d) / "recording.rrd"), run_name="bench"))
+        t0, c0 = time.perf_counter(), time.process_time()
+        simulate(paper, on_step=recorder.on_step, on_trigger=recorder.on_trigger, on_event=recorder.on_event)
+        recorder.close()
+        rec_wall, rec_cpu = time.perf_counter() - t0, time.process_time() - c0
+    compute_rec_ms = 1e3 * rec_cpu / steps
+    print(f"in-process paper + rrd   {args.duration / rec_wall:6.1f}x real time, compute {compute_rec_ms:.3f} ms/step "
+          f"of CPU (the same recording as the fleet's viz process)")
 
     # pairs in the order AB, BA, AB, ...: the machine's speed drifts (a shared VM), and a drift then
     # favours neither side of the with / without viz ratio
@@ -148,10 +163,15 @@ def main(argv: list[str] | None = None) -> int:
         for s in runs[viz]:
             f = s["processes"]["fleet"]
             on_path, routed = split_deliveries(s, direct)
-            limit = on_path * per_msg_direct_ms + routed * per_msg_ms + compute_ms
+            transport_ms = on_path * per_msg_direct_ms + routed * per_msg_ms
+            limit = transport_ms + compute_ms
             print(f"  ratio {name:<12} CPU/step / (deliveries x ping-pong + compute) = "
                   f"{f['cpu_clock_per_step_ms']:.2f} / ({on_path:.1f} x {per_msg_direct_ms:.3f} + {routed:.1f} x "
                   f"{per_msg_ms:.3f} + {compute_ms:.3f}) = {f['cpu_clock_per_step_ms'] / limit:.2f}  (target <= 1.3)")
+            if viz:  # against the in-process compute of the same job: simulation and recording
+                print(f"  {'':<18} with the recording's compute in-process: {f['cpu_clock_per_step_ms']:.2f} / "
+                      f"({transport_ms:.2f} + {compute_rec_ms:.3f}) = "
+                      f"{f['cpu_clock_per_step_ms'] / (transport_ms + compute_rec_ms):.2f}")
     if pair_ratios:  # --pairs 0: the paced part only
         geo = math.exp(sum(math.log(r) for r in pair_ratios) / len(pair_ratios))
         best_without = max(s["realtime_factor"] for s in runs[False])
