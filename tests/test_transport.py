@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+import queue
 import signal
 import socket
 import struct
@@ -20,6 +21,7 @@ from usvfleet.fleet.router import read_ready_file, wait_ready_file, wait_router
 from usvfleet.fleet.supervisor import ProcessGroup
 from usvfleet.fleet.transport import (
     EndpointError,
+    Inbox,
     Keys,
     LivenessWatcher,
     MalformedMessage,
@@ -389,6 +391,32 @@ def test_query_reply_through_router(fleet_router: str) -> None:
                 replies.append(unpack_f64(reply.ok.payload, 3))
         assert replies == [(7.0, 1.5, -2.5)]
         assert list(agent.get(keys.sense(4), timeout=5.0)) == []
+
+
+def test_inbox_waits_on_one_subscription_and_polls_the_others(fleet_router: str) -> None:
+    """The link emulator's pattern: get() gives the waited subscription's samples only, poll() every sample of
+    the polled ones that came (in order, with attachments), and both count as deliveries."""
+    keys = Keys("polled")
+    with open_session(client_config(fleet_router)) as rx, open_session(client_config(fleet_router)) as tx:
+        inbox = Inbox(rx, "fifo", expected_subscriptions=1)
+        inbox.subscribe(keys.truth("tick"), "tick")
+        inbox.subscribe_polled(keys.radio_tx_all, "tx")
+        pub_tick, pub_tx = publisher(tx, keys.truth("tick")), publisher(tx, keys.radio_tx(2))
+        deadline = time.monotonic() + 10.0
+        while not (pub_tick.matching_status.matching and pub_tx.matching_status.matching):
+            assert time.monotonic() < deadline, "subscriptions never matched"
+            time.sleep(0.01)
+        for i in range(5):
+            pub_tx.put(bytes([i]), attachment=struct.pack("<Q", i))
+        pub_tick.put(b"tick-1")
+        kind, key, payload, _ = inbox.get()  # the tick went out after the transmissions, on the same link
+        assert (kind, key, payload) == ("tick", keys.truth("tick"), b"tick-1")
+        got = inbox.poll()
+        assert [(k, key, p, a) for k, key, p, a in got] == [
+            ("tx", keys.radio_tx(2), bytes([i]), struct.pack("<Q", i)) for i in range(5)]
+        assert inbox.poll() == [] and inbox.received == 6
+        with pytest.raises(queue.Empty):  # the waited subscription has nothing: the transmissions are not in it
+            inbox.get(timeout=0.05)
 
 
 # --------------------------------------------------------------------------- keys and payloads
