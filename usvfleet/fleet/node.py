@@ -73,7 +73,7 @@ class FleetProcess:
 
     With ``--data-listen`` or ``--data-connect`` (``fleet.data_path = "direct"``)
     the process opens a second session, :attr:`data`, a Zenoh peer on the
-    direct data path; :meth:`subscribe`, :meth:`subscribe_callback` and
+    direct data path; :meth:`subscribe` and
     :meth:`publisher` put the data-path keys (:meth:`Keys.on_data_path`) on it
     and everything else on the router's session. The link emulator also opens
     :attr:`upstream` (``--data-upstream``), connected to the plant's data
@@ -163,14 +163,6 @@ class FleetProcess:
         :meth:`Inbox.poll <usvfleet.fleet.transport.Inbox.poll>` only, and not counted in ``subscriptions``)."""
         subscribe = self.inbox.subscribe_polled if polled else self.inbox.subscribe
         self._subs.append(subscribe(key, kind, self.session_for(key)))
-        self.declared_keys.append(key)
-
-    def subscribe_callback(self, key: str, callback: Any) -> None:
-        """Subscribe ``key`` with ``callback(sample)`` run on Zenoh's network thread (no inbox, no Python thread).
-
-        Its samples are not counted as deliveries: the callback counts them (``other_deliveries``).
-        """
-        self._subs.append(self.session_for(key).declare_subscriber(key, zenoh.handlers.Callback(callback, indirect=False)))
         self.declared_keys.append(key)
 
     def watch(self, name: str, on_change: Any) -> None:
