@@ -118,7 +118,6 @@ class LinkProcess:
         self.stats_period_s = float(defaults.get("viz.link_stats_period_s"))
         self.next_stats_t = 0.0
         self.stop_tick: tuple[int, float, int] | None = None  # the plant's stop tick, once it came
-        self.vessel_tx: dict[int, int] = {}  # send step -> vessels' transmissions in (the tick announces them)
         # the leader is woken (step/0) only at its broadcast steps: the next one (None while its answer to a
         # wake-up is awaited), and (lockstep) the step of the wake-up whose answer the next step waits for
         self.leader_due: int | None = 0
@@ -172,7 +171,6 @@ class LinkProcess:
             if k is None:
                 self.transport["tx_malformed"] += 1
                 return
-            self.vessel_tx[k] = self.vessel_tx.get(k, 0) + 1
         self.transport["tx_received"] += 1
         if k < self.next_k - 1:
             # paced mode: its step was already served; to the model at its own send time now
@@ -220,7 +218,9 @@ class LinkProcess:
     def _step_complete(self, k: int, vessel_tx: int) -> bool:
         """Lockstep: whether step ``k``'s transmissions are all in (the vessels' ``vessel_tx``, announced by
         the plant, and the leader's answer if it was woken)."""
-        return self.vessel_tx.get(k, 0) >= vessel_tx and self.leader_woken is None
+        if self.leader_woken is not None:
+            return False
+        return sum(1 for src, _ in self.pending.get(k, ()) if src) >= vessel_tx
 
     def _on_control(self, query) -> None:
         """Run-time control (``usvfleet net ...``): validate now, apply at the next step."""
@@ -293,8 +293,6 @@ class LinkProcess:
         t = tick.t_s
         for ks in sorted(s for s in self.pending if s < k):
             self._send_to_model(ks, self.pending.pop(ks))
-        for ks in [s for s in self.vessel_tx if s < k]:
-            del self.vessel_tx[ks]
         for old in [s for s in self.positions if s < k - 1]:
             del self.positions[old]
         self._apply_controls(t)
