@@ -493,12 +493,16 @@ class LeaderBeacon:
             return (vx_mps, vy_mps)
         return (quantize_index(vx_mps, self.v0, self.levels), quantize_index(vy_mps, self.v0, self.levels))
 
-    def next_broadcast_step(self, after_step: int, dt_s: float, n_steps: int, velocity) -> int:
+    def next_broadcast_step(self, after_step: int, dt_s: float, n_steps: int, velocity,
+                            horizon_steps: int | None = None) -> int:
         """First step after ``after_step`` at which :meth:`step` will broadcast; ``n_steps`` if none.
 
         The beacon's state changes only when it broadcasts, and its input is the
         leader's own path, so its schedule can be known ahead: a process running
-        it needs the clock only at its broadcast steps.
+        it needs the clock only at its broadcast steps. With ``horizon_steps``
+        the search stops that many steps ahead and returns the step to look
+        again (a straight path changes nothing for the whole run: the search
+        would otherwise cost the whole run's steps at once).
 
         Parameters
         ----------
@@ -510,12 +514,15 @@ class LeaderBeacon:
             Steps of the run (the last one is ``n_steps - 1``).
         velocity : callable
             ``velocity(t_s) -> (vx_mps, vy_mps)``, the leader's path velocity.
+        horizon_steps : int, optional
+            Largest look-ahead (>= 1); None: up to the end of the run.
         """
-        for j in range(after_step + 1, n_steps):
+        end = n_steps if horizon_steps is None else min(n_steps, after_step + 1 + max(int(horizon_steps), 1))
+        for j in range(after_step + 1, end):
             t_s = j * dt_s
             if self.strategy.leader_sends(self.last_sent_s, t_s, self._value(*velocity(t_s)), self.last, self.period_s):
                 return j
-        return n_steps
+        return end
 
     def step(self, t_s: float, vx_mps: float, vy_mps: float) -> bytes | None:
         """Payload to broadcast at ``t_s`` given the leader velocity, or None."""

@@ -20,6 +20,7 @@ import pytest
 import zenoh
 from conftest import assert_no_leftovers, children_of, finish, kill_tree, start_run
 
+from usvfleet.config import defaults as D
 from usvfleet.config import scenario as S
 from usvfleet.fleet.access import participant_credentials
 from usvfleet.fleet.router import wait_ready_file
@@ -120,8 +121,10 @@ def test_processes_report_clock_phase_cpu_and_deliveries_per_step(lockstep_runs)
     # every few steps, the leader's wake-ups at its broadcasts only, the radio messages, sensing queries and
     # statistics that exist
     assert 2 * n + 1 <= fleet["deliveries_per_step"] < 2 * n + 3
-    # the leader is woken at its broadcast steps only
-    assert summary["leader"]["wake_ups"] == summary["leader"]["messages_sent"] < summary["steps"] / 2
+    # the leader is woken at its broadcast steps only, and at least every fleet.leader_lookahead_s
+    horizon = round(D.get("fleet.leader_lookahead_s") / summary["dt_s"])
+    sent = summary["leader"]["messages_sent"]
+    assert sent <= summary["leader"]["wake_ups"] <= sent + summary["steps"] // horizon + 1 < summary["steps"] / 2
     for i in range(1, n + 1):  # a vessel gets one step message per step, plus its sensing replies
         got = procs[f"vessel-{i}"]["deliveries_clock"]
         assert summary["steps"] <= got <= summary["steps"] + 2 * summary[str(i)]["triggers"]

@@ -57,12 +57,19 @@ def test_beacon_knows_its_next_broadcast_step(strategy, path):
 
     lp = LeaderPath(kind=path, speed_mps=1.0, radius_m=15.0, amplitude_m=5.0, rate_radps=0.2)
     dt, n_steps = 0.05, 600
-    every, ahead = LeaderBeacon(0.5, 9, strategy, 0.5, 2.0), LeaderBeacon(0.5, 9, strategy, 0.5, 2.0)
+    every = LeaderBeacon(0.5, 9, strategy, 0.5, 2.0)
     sent = [k for k in range(n_steps) if every.step(k * dt, *lp.velocity(k * dt)) is not None]
-    woken, k = [], 0
-    while k < n_steps:
-        woken.append(k)
-        assert ahead.step(k * dt, *lp.velocity(k * dt)) is not None, k
-        k = ahead.next_broadcast_step(k, dt, n_steps, lp.velocity)
-    assert woken == sent and len(sent) >= 1
-    assert ahead.bits_sent == every.bits_sent
+    for horizon in (None, 40):  # 40 steps: 2 s, shorter than some gaps between broadcasts
+        beacon = LeaderBeacon(0.5, 9, strategy, 0.5, 2.0)
+        woken, broadcast, k = [], [], 0
+        while k < n_steps:
+            woken.append(k)
+            if beacon.step(k * dt, *lp.velocity(k * dt)) is not None:
+                broadcast.append(k)
+            k = beacon.next_broadcast_step(k, dt, n_steps, lp.velocity, horizon)
+        assert broadcast == sent and len(sent) >= 1, horizon
+        assert beacon.bits_sent == every.bits_sent
+        if horizon is None:
+            assert woken == sent  # woken at its broadcasts only
+        else:
+            assert max(b - a for a, b in zip(woken, woken[1:] + [n_steps])) <= horizon + 1

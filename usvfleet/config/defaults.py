@@ -185,6 +185,9 @@ DEFAULTS: dict[str, Any] = {
     "fleet.trace_steps": False,
     # polling period (s) of a timed wait on a FIFO channel (zenoh-python has no timed recv)
     "fleet.fifo_poll_s": 0.0002,
+    # the fleet's leader looks this far ahead (s of simulation time) for its next broadcast; without one it
+    # is woken at the horizon with nothing to send (a search costs about 1.2 us per step looked at)
+    "fleet.leader_lookahead_s": 10.0,
     # paced plant: how often (s) it looks for the step's commands until all are in (the resolution of
     # the command delays it reports); a callback per command on Zenoh's thread cost more CPU
     "fleet.paced_poll_s": 0.0005,

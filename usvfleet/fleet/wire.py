@@ -13,9 +13,11 @@ counts them on a running fleet)::
     leader --radio/tx/0--> link              its broadcast, and the step of its next one
 
 The leader's beacon depends on nothing but the leader's own path, so at each
-broadcast it knows its next one (``LeaderBeacon.next_broadcast_step``); the link
-emulator wakes it at that step only and, in lockstep, serves the next step once
-its answer is in. Between broadcasts the leader costs no message at all.
+broadcast it knows its next one (``LeaderBeacon.next_broadcast_step``, looking at
+most ``fleet.leader_lookahead_s`` ahead: without a broadcast by then it is woken
+there with nothing to send); the link emulator wakes it at that step only and, in
+lockstep, serves the next step once its answer is in. Between wake-ups the
+leader costs no message at all.
 
 Paths (``fleet.data_path``): by default every message above except the
 viewer's ``truth/frame`` travels on the direct data path, peer to peer: each

@@ -199,8 +199,9 @@ def run_leader(fp: FleetProcess) -> int:
     """The virtual leader's beacon, woken by the link emulator only at its broadcast steps.
 
     The beacon's input is the leader's own path, so at each broadcast it
-    computes its next one (:meth:`~usvfleet.agents.vessel.LeaderBeacon.next_broadcast_step`)
-    and says so in the attachment (``LEADER_TX``: the step, the next step); the
+    computes its next one (:meth:`~usvfleet.agents.vessel.LeaderBeacon.next_broadcast_step`,
+    at most ``fleet.leader_lookahead_s`` ahead) and says so in the attachment
+    (``LEADER_TX``: the step, the next step); the
     link emulator sends ``step/0`` at that step and, in lockstep, serves the
     next step only once the leader's answer is in. Between broadcasts neither
     sends anything (the in-process runtime steps the same beacon every step: the
@@ -212,6 +213,9 @@ def run_leader(fp: FleetProcess) -> int:
     beacon = build_leader(sc)
     path = leader_path(sc.leader)
     n_steps = n_steps_of(sc)
+    # how far ahead it looks for its next broadcast: a wake-up without one at most this often (a look-ahead
+    # over the whole run would stall a long run on a straight path at its first broadcast)
+    horizon_steps = max(1, round(float(D.get("fleet.leader_lookahead_s")) / sc.dt_s))
     keys = fp.keys
     fp.subscribe(keys.step(0), "step")
     pub_tx = fp.publisher(keys.radio_tx(0))
@@ -234,9 +238,9 @@ def run_leader(fp: FleetProcess) -> int:
         wake_ups += 1
         vx, vy = path.velocity(t)
         out = beacon.step(t, vx, vy)
-        nxt = beacon.next_broadcast_step(k, sc.dt_s, n_steps, path.velocity)
-        # an empty payload is no transmission (a paced leader woken late may have nothing to send), only
-        # its next broadcast step
+        nxt = beacon.next_broadcast_step(k, sc.dt_s, n_steps, path.velocity, horizon_steps)
+        # an empty payload is no transmission (the look-ahead's horizon came first, or a paced leader woken
+        # late has nothing to send), only the step to wake it next
         pub_tx.put(out if out is not None else b"", attachment=LEADER_TX.pack(k, nxt))
     fp.mark_clock("stop")
     fp.publish_final({"name": "leader", "messages_sent": beacon.messages_sent, "bits_sent": beacon.bits_sent,
