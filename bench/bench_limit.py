@@ -221,15 +221,19 @@ def parse_cases(text: str) -> list[tuple[int, float]]:
 
 
 def paired_late(sc: S.Scenario, baseline: dict, pairs: int) -> None:
-    """Late steps of paced runs with the current defaults and with ``baseline``, in pairs BA, AB, ..."""
+    """Late steps and CPU per step of paced runs with the current defaults and with ``baseline``, in pairs
+    BA, AB, ..."""
     late: dict[str, list[float]] = {"current": [], "baseline": []}
+    cpu: dict[str, list[float]] = {"current": [], "baseline": []}
     for i in range(pairs):
         for side in (("baseline", "current") if i % 2 == 0 else ("current", "baseline")):
             s = fleet(sc, viz=False, clock="paced", overrides=baseline if side == "baseline" else None)
             late[side].append(late_percent(s))
-    print(f"    late steps, current defaults: {', '.join(f'{x:.1f}' for x in late['current'])} %; "
-          f"baseline {json.dumps(baseline)}: {', '.join(f'{x:.1f}' for x in late['baseline'])} %  "
-          f"(medians {statistics.median(late['current']):.1f} / {statistics.median(late['baseline']):.1f} %)")
+            cpu[side].append(s["processes"]["fleet"]["cpu_clock_per_step_ms"])
+    for name, values, unit in (("late steps", late, "%"), ("CPU per step", cpu, "ms")):
+        print(f"    {name}, current defaults: {', '.join(f'{x:.1f}' for x in values['current'])} {unit}; "
+              f"baseline {json.dumps(baseline)}: {', '.join(f'{x:.1f}' for x in values['baseline'])} {unit}  "
+              f"(medians {statistics.median(values['current']):.1f} / {statistics.median(values['baseline']):.1f} {unit})")
 
 
 def split_deliveries(s: dict, direct: bool) -> tuple[float, float]:

@@ -192,11 +192,11 @@ DEFAULTS: dict[str, Any] = {
     # the command delays it reports); a callback per command on Zenoh's thread cost more CPU
     "fleet.paced_poll_s": 0.0005,
     # every fleet process's Zenoh runtimes (ZENOH_RUNTIME, unless the launcher's environment sets it): all
-    # handed over to one runtime of one worker thread. Against one worker per runtime it cut the fleet's
-    # CPU per step by 12-22 % in paired probe runs (paper fleet, lockstep, direct and router path; 50
-    # vessels paced): fewer threads woken per message on a 2-core machine. 50 vessels paced at dt 20 ms,
-    # late steps 6.5 / 8.3 / 6.9 % against 9.1 / 12.3 / 9.2 % (bench/bench_limit.py --pairs 0 --paced
-    # --paced-cases 50:0.02 --paced-duration 15 --baseline-pairs 3 --baseline with the old value below)
+    # handed over to one runtime of one worker thread: fewer threads woken per message on a 2-core machine.
+    # Against one worker per runtime (the old value below), paced, medians of three AB-BA pairs: CPU per
+    # step 18.8 against 21.3 ms and late steps 6.3 against 8.7 % at 50 vessels / dt 20 ms, 8.0 against
+    # 9.3 ms and 2.1 against 2.6 % at 20 vessels / dt 10 ms (bench/bench_limit.py --pairs 0 --paced
+    # --paced-cases 50:0.02,20:0.01 --paced-duration 15 --baseline-pairs 3 --baseline with the old value)
     # old value: "(app: (worker_threads: 1), acc: (worker_threads: 1), tx: (worker_threads: 1), rx:
     # (worker_threads: 1), net: (worker_threads: 1))"
     "fleet.zenoh_runtime": "(app: (worker_threads: 1), acc: (handover: app), tx: (handover: app), "
