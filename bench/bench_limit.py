@@ -128,22 +128,11 @@ def main(argv: list[str] | None = None) -> int:
         per_msg_direct_ms = per_msg_ms
 
     paper = S.load("paper").with_overrides(duration_s=args.duration)
-    t0, c0 = time.perf_counter(), time.process_time()
-    simulate(paper)
-    inproc_wall, inproc_cpu = time.perf_counter() - t0, time.process_time() - c0
     steps = round(args.duration / paper.dt_s)
-    compute_ms = 1e3 * inproc_cpu / steps  # CPU, not wall: on a loaded machine the wall time is mostly waiting
+    inproc_wall, compute_ms = inproc(paper, steps, record=False)
     print(f"in-process paper         {args.duration / inproc_wall:6.1f}x real time, compute {compute_ms:.3f} ms/step "
           f"of CPU")
-    # the same run with the fleet's recording (the viz process's logger, to a file): the compute a run with
-    # viz + rrd has in any runtime
-    with tempfile.TemporaryDirectory() as d:
-        recorder = InprocViz(RunViz(paper, ViewerOptions(rrd=Path(d) / "recording.rrd"), run_name="bench"))
-        t0, c0 = time.perf_counter(), time.process_time()
-        simulate(paper, on_step=recorder.on_step, on_trigger=recorder.on_trigger, on_event=recorder.on_event)
-        recorder.close()
-        rec_wall, rec_cpu = time.perf_counter() - t0, time.process_time() - c0
-    compute_rec_ms = 1e3 * rec_cpu / steps
+    rec_wall, compute_rec_ms = inproc(paper, steps, record=True)
     print(f"in-process paper + rrd   {args.duration / rec_wall:6.1f}x real time, compute {compute_rec_ms:.3f} ms/step "
           f"of CPU (the same recording as the fleet's viz process)")
 
@@ -200,8 +189,27 @@ def main(argv: list[str] | None = None) -> int:
                     c = chain[label]
                     print(f"      {label:<34} {c['p50']:6.2f} / {c['p90']:6.2f} / {c['p99']:6.2f}")
             if args.baseline:
-                paired_late(sc, json.loads(args.baseline), args.baseline_pairs)
+                paired_baseline(sc, json.loads(args.baseline), args.baseline_pairs)
     return 0
+
+
+def inproc(sc: S.Scenario, steps: int, record: bool) -> tuple[float, float]:
+    """Wall time (s) and compute per step (ms of CPU) of an in-process run of ``sc``.
+
+    With ``record``, it writes the recording the fleet's viz process writes (its logger, to a file in a
+    temporary folder): the compute a run with viz + rrd has in any runtime. CPU, not wall, is the
+    compute: on a loaded machine the wall time is mostly waiting.
+    """
+    with tempfile.TemporaryDirectory() as d:
+        recorder = InprocViz(RunViz(sc, ViewerOptions(rrd=Path(d) / "recording.rrd"), run_name="bench")) if record else None
+        hooks = {"on_step": recorder.on_step, "on_trigger": recorder.on_trigger,
+                 "on_event": recorder.on_event} if recorder is not None else {}
+        t0, c0 = time.perf_counter(), time.process_time()
+        simulate(sc, **hooks)
+        if recorder is not None:
+            recorder.close()
+        wall_s, cpu_s = time.perf_counter() - t0, time.process_time() - c0
+    return wall_s, 1e3 * cpu_s / steps
 
 
 def late_percent(s: dict) -> float:
@@ -220,7 +228,7 @@ def parse_cases(text: str) -> list[tuple[int, float]]:
     return cases
 
 
-def paired_late(sc: S.Scenario, baseline: dict, pairs: int) -> None:
+def paired_baseline(sc: S.Scenario, baseline: dict, pairs: int) -> None:
     """Late steps and CPU per step of paced runs with the current defaults and with ``baseline``, in pairs
     BA, AB, ..."""
     late: dict[str, list[float]] = {"current": [], "baseline": []}

@@ -1085,8 +1085,7 @@ class Inbox:
             put = self.queue.put
 
             def on_sample(sample: zenoh.Sample, kind: str = kind) -> None:
-                att = sample.attachment
-                put((kind, str(sample.key_expr), sample.payload.to_bytes(), att.to_bytes() if att is not None else None))
+                put(_item(kind, sample))
 
             handler = zenoh.handlers.Callback(on_sample, indirect=self.mode == "thread")
             sub = session.declare_subscriber(key, handler)
@@ -1105,9 +1104,7 @@ class Inbox:
         items: list[Item] = []
         for sub, kind in self._polled:
             while (sample := sub.try_recv()) is not None:
-                att = sample.attachment
-                items.append((kind, str(sample.key_expr), sample.payload.to_bytes(),
-                              att.to_bytes() if att is not None else None))
+                items.append(_item(kind, sample))
         self.received += len(items)
         return items
 
@@ -1127,9 +1124,8 @@ class Inbox:
         return item
 
     def _from_channel(self, sample: zenoh.Sample) -> Item:
-        att = sample.attachment
         self.received += 1
-        return (self._kind, str(sample.key_expr), sample.payload.to_bytes(), att.to_bytes() if att is not None else None)
+        return _item(self._kind, sample)
 
     def get(self, timeout: float | None = None) -> Item:
         """The next item; blocks (``timeout`` None) or raises ``queue.Empty`` after ``timeout`` seconds."""
@@ -1150,7 +1146,7 @@ class Inbox:
             return self._from_channel(sample)
         sample = self._channel.try_recv()
         deadline = time.monotonic() + timeout
-        # zenoh-python has no timed recv(): poll in short sleeps (only the plant waits with a timeout)
+        # zenoh-python has no timed recv(): poll in short sleeps
         while sample is None and time.monotonic() < deadline:
             time.sleep(min(D.get("fleet.fifo_poll_s"), max(deadline - time.monotonic(), 0.0)))
             sample = self._channel.try_recv()
@@ -1169,6 +1165,12 @@ class Inbox:
         if sample is None:
             raise self._empty
         return self._from_channel(sample)
+
+
+def _item(kind: str, sample: zenoh.Sample) -> Item:
+    """A sample as an inbox item: ``(kind, key, payload, attachment or None)``."""
+    att = sample.attachment
+    return (kind, str(sample.key_expr), sample.payload.to_bytes(), att.to_bytes() if att is not None else None)
 
 
 #: Kinds of items a process puts into its own inbox (not deliveries).

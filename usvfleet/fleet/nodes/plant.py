@@ -251,8 +251,7 @@ class PlantProcess:
         stops is failed by the launcher's stall watch (``fleet.stall_s``).
         """
         got = self.pending.pop(k, {})
-        # every vessel that acts at step k ([faults]: not killed, not frozen)
-        expected = {i for i in range(1, self.n + 1) if self.faults.acts(i, k)}
+        expected = set(self._acting(k))
         while not expected <= set(got):
             if self.fp.stop.is_set():
                 return False
@@ -268,6 +267,10 @@ class PlantProcess:
             self.tx_prev += ntx
         self._apply_losses(k, cmds)
         return True
+
+    def _acting(self, k: int) -> list[int]:
+        """Ids of the vessels that act at step ``k`` ([faults]: not killed, not frozen): their commands are due."""
+        return [i for i in range(1, self.n + 1) if self.faults.acts(i, k)]
 
     def _apply_losses(self, k: int, cmds: np.ndarray) -> None:
         """A killed vessel is stopped (thrusters off); a frozen one keeps its last command."""
@@ -310,7 +313,7 @@ class PlantProcess:
         """
         self.wall0 = wall0
         tick_end = wall0 + (k + 1) * self.dt / self.fp.speed
-        acting = np.array([i for i in range(self.n) if self.faults.acts(i + 1, k)], dtype=np.intp)
+        acting = np.array(self._acting(k), dtype=np.intp) - 1  # rows of latest_step
         while True:
             self._drain_paced()
             remaining = tick_end - time.perf_counter()

@@ -203,7 +203,7 @@ def run_leader(fp: FleetProcess) -> int:
     at most ``fleet.leader_lookahead_s`` ahead) and says so in the attachment
     (``LEADER_TX``: the step, the next step); the
     link emulator sends ``step/0`` at that step and, in lockstep, serves the
-    next step only once the leader's answer is in. Between broadcasts neither
+    next step only once the leader's answer is in. Between wake-ups neither
     sends anything (the in-process runtime steps the same beacon every step: the
     same broadcasts at the same steps).
     """
