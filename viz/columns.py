@@ -24,11 +24,15 @@ from dataclasses import dataclass, field
 from typing import Any, NamedTuple
 
 import numpy as np
+import pyarrow as pa
 import rerun as rr
 
 from usvfleet.viz import entities as E
 
 KINDS = ("scalars", "points", "arrows", "strips", "text")
+
+# Rerun's Arrow type of a LineStrip2D column, read from Rerun itself (not spelled out here)
+_STRIPS_TYPE = rr.components.LineStrip2DBatch([np.zeros((2, 2))]).as_arrow_array().type
 
 
 class Style(NamedTuple):
@@ -130,17 +134,28 @@ class ColumnBuffer:
     def _send(self, path: str, rows: _Rows) -> None:
         # Rows must be sorted on each timeline (Rerun splits unsorted chunks);
         # a stable sort keeps the logging order of rows at the same instant.
-        order = sorted(range(len(rows.t_s)), key=lambda k: (rows.t_s[k], rows.steps[k]))
-        t = np.asarray([rows.t_s[k] for k in order], dtype=np.float64)
-        steps = np.asarray([rows.steps[k] for k in order], dtype=np.int64)
-        data = [rows.data[k] for k in order]
-        extra = [rows.extra[k] for k in order]
+        t = np.asarray(rows.t_s, dtype=np.float64)
+        steps = np.asarray(rows.steps, dtype=np.int64)
+        data, extra = rows.data, rows.extra
+        if len(t) > 1 and not (np.all(t[1:] >= t[:-1]) and np.all((t[1:] > t[:-1]) | (steps[1:] >= steps[:-1]))):
+            order = np.lexsort((steps, t))  # stable: a mergesort on time, then step
+            t, steps = t[order], steps[order]
+            data, extra = [data[k] for k in order], [extra[k] for k in order]
         indexes = [rr.TimeColumn(E.SIM_TIME, duration=t), rr.TimeColumn(E.STEP, sequence=steps)]
         kind = rows.kind
         if kind == "scalars":
-            arrays = [np.atleast_1d(np.asarray(d, dtype=np.float64)) for d in data]
-            lengths = [len(a) for a in arrays]
-            cols = rr.Scalars.columns(scalars=np.concatenate(arrays)).partition(lengths)
+            try:  # rows of one length (the usual case): one conversion for the whole column
+                values = np.array(data, dtype=np.float64)
+            except ValueError:
+                values = None
+            if values is not None and values.ndim == 2:
+                lengths = [values.shape[1]] * len(values)
+                flat = values.reshape(-1)
+            else:
+                arrays = [np.atleast_1d(np.asarray(d, dtype=np.float64)) for d in data]
+                lengths = [len(a) for a in arrays]
+                flat = np.concatenate(arrays)
+            cols = rr.Scalars.columns(scalars=flat).partition(lengths)
         elif kind == "points":
             pos = [np.asarray(d, dtype=np.float32).reshape(-1, 2) for d in data]
             lengths = [len(p) for p in pos]
@@ -160,7 +175,7 @@ class ColumnBuffer:
                 lengths
             )
         elif kind == "strips":
-            strips = [np.asarray(s, dtype=np.float32).reshape(-1, 2) for d in data for s in d]
+            strips = strips_array([s for d in data for s in d])
             lengths = [len(d) for d in data]
             if extra and all(isinstance(x, Style) for x in extra):
                 cols = rr.LineStrips2D.columns(strips=strips, **_style_columns(extra)).partition(lengths)
@@ -173,6 +188,30 @@ class ColumnBuffer:
             levels = [str(x or "INFO") for x in extra]
             cols = rr.TextLog.columns(text=[str(d) for d in data], level=levels)
         self.rec.send_columns(path, indexes=indexes, columns=cols)
+
+
+def strips_array(strips: list[Any]) -> pa.Array:
+    """Polylines as one Arrow ``LineStrip2D`` array, built in a few numpy calls.
+
+    Rerun converts a list of strips one strip at a time in Python (about 10 us
+    each: most of a map frame's cost); an array of its own type it takes as is.
+
+    Parameters
+    ----------
+    strips : list of array_like, shape (K, 2)
+        Points of each polyline (m); K may be 0.
+
+    Returns
+    -------
+    pyarrow.Array
+        One list of 2-D points per strip.
+    """
+    pts = [np.asarray(s, dtype=np.float32).reshape(-1, 2) for s in strips]
+    offsets = np.zeros(len(pts) + 1, dtype=np.int32)
+    np.cumsum([len(p) for p in pts], out=offsets[1:])
+    flat = np.concatenate(pts).reshape(-1) if pts else np.zeros(0, np.float32)
+    points = pa.FixedSizeListArray.from_arrays(pa.array(flat, pa.float32()), type=_STRIPS_TYPE.value_type)
+    return pa.ListArray.from_arrays(pa.array(offsets), points, type=_STRIPS_TYPE)
 
 
 def _style_columns(styles: list[Style]) -> dict[str, Any]:

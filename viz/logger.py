@@ -38,6 +38,7 @@ All public methods are thread-safe.
 
 from __future__ import annotations
 
+import functools
 import math
 import re
 import threading
@@ -142,6 +143,7 @@ class LoggerStats:
     chunks: int = 0
 
 
+@functools.lru_cache(maxsize=4096)  # a run has a few dozen keys, parsed at every snapshot and map frame
 def _parse_link_key(key: str) -> tuple[int, int] | None:
     parts = key.replace(" ", "").split("->")
     if len(parts) != 2:
@@ -181,13 +183,18 @@ def _rgba(rgb: Sequence[int], alpha: int = 255) -> tuple[int, int, int, int]:
     return (int(rgb[0]), int(rgb[1]), int(rgb[2]), int(alpha))
 
 
+@functools.lru_cache(maxsize=8)
+def _bezier_weights(n: int) -> np.ndarray:
+    """Weights (n, 3) of the end points and the control point of a quadratic Bézier curve at n points."""
+    s = np.linspace(0.0, 1.0, n)
+    return np.stack([(1 - s) ** 2, 2 * (1 - s) * s, s**2], axis=1)
+
+
 def _arc(a: np.ndarray, b: np.ndarray, bulge: float, n: int = 9) -> np.ndarray:
     """A quadratic arc from ``a`` to ``b`` bulging to the left by ``bulge`` × length."""
     d = b - a
-    normal = np.array([-d[1], d[0]])
-    ctrl = (a + b) / 2 + bulge * normal
-    s = np.linspace(0.0, 1.0, n)[:, None]
-    return (1 - s) ** 2 * a + 2 * (1 - s) * s * ctrl + s**2 * b
+    ctrl = (a + b) / 2 + bulge * np.array([-d[1], d[0]])
+    return _bezier_weights(n) @ np.stack([a, ctrl, b])
 
 
 class FleetLogger:
@@ -308,6 +315,10 @@ class FleetLogger:
         self._pings: list[tuple[float, int]] = []
         self._drops: list[tuple[float, int, int]] = []
         self._last_pos: np.ndarray | None = None
+        self._anchors_of: np.ndarray | None = None  # the frame whose node positions _anchors holds
+        self._anchors: dict[int, np.ndarray] = {}
+        self._link_colors_of: Any = None  # the link-state snapshot whose colours _link_colors holds
+        self._link_colors: tuple[list[Any], list[Any]] = ([], [])
         self._last_leader = np.full(2, np.nan)
         self._trail_piece = 0
         self._trail: list[list[tuple[float, float]]] = []
@@ -319,7 +330,8 @@ class FleetLogger:
         self._link_order: list[str] = []
         self._senders: list[int] = []
         self._drop_reasons: list[str] = []
-        self._prev_links: dict[str, dict[str, Any]] = {}
+        self._prev_drop_sum: dict[str, float] = {}  # each link's drops (all reasons) at the last snapshot
+        self._prev_rate_values: dict[str, tuple[float | None, ...]] = {}  # its _SENDER_RATE_FIELDS then
         self._prev_total: dict[str, float] = {}
         self._prev_link_t: float | None = None
 
@@ -405,6 +417,7 @@ class FleetLogger:
             ).reshape(-1, 2)
             self._edges = [(int(a), int(b)) for a, b in edges]
             self._leader_links = [int(v) for v in leader_links]
+            self._link_colors_of = self._anchors_of = None  # new nodes and links: nothing cached holds
             self._desired = _desired_lookup(desired_distance_m)
             desired = []
             for a, b in self._edges:
@@ -811,12 +824,14 @@ class FleetLogger:
             self._maybe_flush()
 
     def _where(self, v: int, pos: np.ndarray, leader: np.ndarray) -> np.ndarray | None:
-        if v == 0:
-            return leader if np.isfinite(leader).all() else None
-        k = self._index.get(v)
-        if k is None or k >= len(pos) or not np.isfinite(pos[k]).all():
-            return None
-        return pos[k]
+        """Position of node ``v`` (0: the leader) in this map frame, None if it is not drawn."""
+        if pos is not self._anchors_of:  # once per frame: every layer asks for the same nodes
+            fin = np.isfinite(pos).all(axis=1).tolist()
+            self._anchors = {v_: pos[k] for v_, k in self._index.items() if k < len(pos) and fin[k]}
+            if np.isfinite(leader).all():
+                self._anchors[0] = leader
+            self._anchors_of = pos
+        return self._anchors.get(v)
 
     def _log_map(
         self,
@@ -852,33 +867,46 @@ class FleetLogger:
         if self.packed:
             self._flush_packed_frame(t)
 
-    def _log_links(self, t: float, pos: np.ndarray, leader: np.ndarray, link_state: Mapping[str, str] | None) -> None:
+    def _colors_of_links(self, link_state: Mapping[str, str] | None) -> tuple[list[Any], list[Any]]:
+        """RGBA of each neighbour pair (``_edges``) and leader link (``_leader_links``) in a link-state snapshot.
+
+        The snapshot comes with the link statistics (a few per second) while map
+        frames reuse it, so the colours are kept until another one is passed.
+        """
+        if link_state is self._link_colors_of and self._link_colors_of is not None:
+            return self._link_colors
         states: dict[tuple[int, int], str] = {}
+        for key, state in (link_state or {}).items():
+            pair = _parse_link_key(key)
+            if pair is not None:
+                states[pair] = state
         if link_state:
-            for key, state in link_state.items():
-                pair = _parse_link_key(key)
-                if pair is not None:
-                    states[pair] = state
+            pairs = [P.worse_state(states.get((a, b)), states.get((b, a))) for a, b in self._edges]
+            leader = [states.get((0, v), "delivering") for v in self._leader_links]
+        else:
+            pairs, leader = ["delivering"] * len(self._edges), ["delivering"] * len(self._leader_links)
+        self._link_colors = ([_rgba(P.link_state_color(st)) for st in pairs],
+                             [_rgba(P.link_state_color(st), 200) for st in leader])
+        self._link_colors_of = link_state
+        return self._link_colors
+
+    def _log_links(self, t: float, pos: np.ndarray, leader: np.ndarray, link_state: Mapping[str, str] | None) -> None:
+        pair_colors, leader_colors = self._colors_of_links(link_state)
         strips, colors = [], []
-        for a_id, b_id in self._edges:
+        for (a_id, b_id), color in zip(self._edges, pair_colors):
             a, b = self._where(a_id, pos, leader), self._where(b_id, pos, leader)
             if a is None or b is None:
                 continue
-            if link_state:
-                st = P.worse_state(states.get((a_id, b_id)), states.get((b_id, a_id)))
-            else:
-                st = "delivering"
             strips.append(np.stack([a, b]))
-            colors.append(_rgba(P.link_state_color(st)))
+            colors.append(color)
         self._lines(E.LINKS, t, strips, colors)
         strips, colors = [], []
-        for v in self._leader_links:
+        for v, color in zip(self._leader_links, leader_colors):
             a, b = self._where(0, pos, leader), self._where(v, pos, leader)
-            if a is None or b is None or float(np.hypot(*(b - a))) < 1e-6:
+            if a is None or b is None or math.hypot(b[0] - a[0], b[1] - a[1]) < 1e-6:
                 continue
-            st = states.get((0, v), "delivering") if link_state else "delivering"
             strips.append(_arc(a, b, LEADER_LINK_BULGE))
-            colors.append(_rgba(P.link_state_color(st), 200))
+            colors.append(color)
         self._lines(E.LEADER_LINKS, t, strips, colors)
 
     def _log_marks(self, t: float, pos: np.ndarray, leader: np.ndarray) -> None:
@@ -1100,7 +1128,8 @@ class FleetLogger:
                 return
             self._next_link_t = t + self.scalar_period_s
             links: Mapping[str, Mapping[str, Any]] = counters.get("links", {}) or {}
-            new_links = [k for k in links if k not in self._link_order]
+            known = set(self._link_order)
+            new_links = [k for k in links if k not in known]
             reasons_before = len(self._drop_reasons)
             for st in links.values():
                 for r in (st.get("dropped") or {}):
@@ -1118,38 +1147,39 @@ class FleetLogger:
             prev_t = 0.0 if self._prev_link_t is None else self._prev_link_t
             dt = t - prev_t
             order = self._link_order
+            # one pass over the snapshot: what every series below takes from it (no copy of it is kept)
+            empty: Mapping[str, Any] = {}
+            dropped = {k: (links.get(k, empty).get("dropped") or empty) for k in order}
+            drop_sum = {k: sum(d.values()) for k, d in dropped.items()}
+            rate_values = {k: tuple(float(links[k][f]) if k in links and f in links[k] else None
+                                    for f in _SENDER_RATE_FIELDS.values()) for k in order}
             # new drops since the previous snapshot, for the map
-            new_drops: dict[str, int] = {}
-            for key in order:
-                cur = sum((links.get(key, {}).get("dropped") or {}).values())
-                before = sum((self._prev_links.get(key, {}).get("dropped") or {}).values())
-                if cur > before:
-                    new_drops[key] = int(cur - before)
+            new_drops = {k: int(n - self._prev_drop_sum.get(k, 0)) for k, n in drop_sum.items()
+                         if n > self._prev_drop_sum.get(k, 0)}
             if new_drops:
                 self.log_drops(t, new_drops)
             if order and dt > 0 and self.detail:
-                for path, field in _SENDER_RATE_FIELDS.items():
+                for f, path in enumerate(_SENDER_RATE_FIELDS):
                     per_sender = dict.fromkeys(self._senders, 0.0)
                     for key in order:
-                        pair = _parse_link_key(key)
-                        cur = links.get(key, {})
-                        if pair is None or field not in cur:
+                        pair, cur = _parse_link_key(key), rate_values[key][f]
+                        if pair is None or cur is None:
                             continue
-                        prev = self._prev_links.get(key, {})
-                        per_sender[pair[0]] += (float(cur[field]) - float(prev.get(field, 0.0))) / dt
+                        prev = self._prev_rate_values.get(key)
+                        before = prev[f] if prev is not None and prev[f] is not None else 0.0
+                        per_sender[pair[0]] += (cur - before) / dt
                     self._row(path, "scalars", t, step, [per_sender[s] for s in self._senders])
             if order and self.detail:
-                queue = [float(links.get(k, {}).get("queue_max", links.get(k, {}).get("queue_depth", math.nan)))
+                queue = [float(links.get(k, empty).get("queue_max", links.get(k, empty).get("queue_depth", math.nan)))
                          for k in order]
                 latency = []
                 for k in order:
-                    lat = links.get(k, {}).get("latency_mean_s")
+                    lat = links.get(k, empty).get("latency_mean_s")
                     latency.append(math.nan if lat is None else 1000.0 * float(lat))
                 self._row(E.NET_QUEUE, "scalars", t, step, queue)
                 self._row(E.NET_LATENCY, "scalars", t, step, latency)
                 for r in self._drop_reasons:
-                    total_r = float(sum((links.get(k, {}).get("dropped") or {}).get(r, 0) for k in order))
-                    self._row(E.drops_path(r), "scalars", t, step, [total_r])
+                    self._row(E.drops_path(r), "scalars", t, step, [float(sum(d.get(r, 0) for d in dropped.values()))])
             total = counters.get("total") or {}
             if total and self.packed:
                 self._log_totals_packed(t, step, total, dt)
@@ -1158,16 +1188,13 @@ class FleetLogger:
                     if field in total and dt > 0:
                         r_ = (float(total[field]) - float(self._prev_total.get(field, 0.0))) / dt
                         self._row(f"{E.NET_TOTAL}/{name}", "scalars", t, step, [r_])
-                dropped = total.get("dropped")
-                if isinstance(dropped, Mapping):
-                    self._row(f"{E.NET_TOTAL}/dropped", "scalars", t, step, [float(sum(dropped.values()))])
-                elif dropped is not None:
-                    self._row(f"{E.NET_TOTAL}/dropped", "scalars", t, step, [float(dropped)])
-            self._prev_links = {
-                k: {f: (dict(v) if isinstance(v, Mapping) else float(v)) for f, v in st.items()
-                    if isinstance(v, (int, float, Mapping))}
-                for k, st in links.items()
-            }
+                total_dropped = total.get("dropped")
+                if isinstance(total_dropped, Mapping):
+                    self._row(f"{E.NET_TOTAL}/dropped", "scalars", t, step, [float(sum(total_dropped.values()))])
+                elif total_dropped is not None:
+                    self._row(f"{E.NET_TOTAL}/dropped", "scalars", t, step, [float(total_dropped)])
+            self._prev_drop_sum = {k: n for k, n in drop_sum.items() if k in links}
+            self._prev_rate_values = {k: v for k, v in rate_values.items() if k in links}
             self._prev_total = {f: float(v) for f, v in total.items() if isinstance(v, (int, float))}
             self._prev_link_t = t
             self.stats.link_frames += 1
