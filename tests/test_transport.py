@@ -480,6 +480,28 @@ def test_pack_unpack_f64_bit_exact() -> None:
     assert issubclass(MalformedMessage, ValueError)
 
 
+def test_frame_messages_split_into_their_ticks() -> None:
+    """``truth/frame`` carries several ticks (``viz.frames_per_message``) or the stop tick; anything else is refused."""
+    import numpy as np
+
+    from usvfleet.fleet.wire import STOP_STEP, WireError, pack_stop_tick, pack_tick, split_frames, unpack_tick
+
+    n = 3
+    ticks = [pack_tick(k, 0.01 * k, k % 2, (1.0 * k, -2.0), *(np.arange(n) + k + j for j in range(6)))
+             for k in range(1, 5)]
+    parts = split_frames(b"".join(ticks), n)
+    assert parts == ticks
+    assert [unpack_tick(p, n).k for p in parts] == [1, 2, 3, 4]
+    assert unpack_tick(parts[2], n).xy[:, 0].tolist() == [3.0, 4.0, 5.0]
+    stop = pack_stop_tick(0.05, 2)
+    assert split_frames(stop, n) == [stop] and struct.unpack_from("<Q", stop)[0] == STOP_STEP
+    for bad in (b"", ticks[0][:-1], b"".join(ticks) + b"\0", ticks[0] + stop, b"\0" * len(stop)):
+        with pytest.raises(WireError):
+            split_frames(bad, n)
+    with pytest.raises(WireError):  # a tick of another fleet size
+        split_frames(ticks[0], n + 1)
+
+
 def test_publisher_block_reliable_by_default(fleet_router: str) -> None:
     keys = Keys("pub")
     with open_session(client_config(fleet_router)) as session:

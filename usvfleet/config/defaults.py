@@ -205,8 +205,12 @@ DEFAULTS: dict[str, Any] = {
     # map frames every 0.2 s of simulation time (5 Hz): smooth enough to watch, cheap to log
     "viz.map_period_s": 0.2,
     # error/distance plots and network statistics every 0.05 s of simulation time (20 Hz); the fleet's
-    # plant publishes truth/frame for the viz process at this rate (one delivery per 5 steps at dt 10 ms)
+    # plant takes a truth frame for the viz process at this rate (every 5 steps at dt 10 ms)
     "viz.scalar_period_s": 0.05,
+    # ... and sends them this many at a time (one message per 0.2 s of simulation time, the map's rate):
+    # a quarter of the messages through the router and into the viz process; a live view lags by at
+    # most (this - 1) x viz.scalar_period_s of simulation time more
+    "viz.frames_per_message": 4,
     # link-counter snapshots for the plots and the drop marks, in simulation time (s)
     "viz.link_stats_period_s": 0.2,
     # the ocean current on the map: about this many arrows on a lattice (the current is uniform),
@@ -239,6 +243,11 @@ DEFAULTS: dict[str, Any] = {
     "viz.live_newest_first": True,
     # nice increment of the viz process: it yields the cores to the processes of the clock
     "viz.nice": 10,
+    # the viz process wakes at most once per this many seconds of wall time and logs what came
+    # meanwhile in one go: a wake-up per sample (~150 per second in a lockstep paper run) preempted
+    # the clock's processes each time and found its caches cold (a scalar frame cost 0.25 ms, 0.05 ms
+    # when logged with the others); a live viewer's delay and a kill -9's loss grow by as much
+    "viz.batch_s": 0.05,
 }
 
 
@@ -254,7 +263,7 @@ CHOICES: dict[str, tuple[str, ...]] = {
 }
 
 #: Integer defaults whose range is not ``>= 0``: (lowest, highest).
-INT_RANGES: dict[str, tuple[int, int]] = {"viz.nice": (-20, 19)}
+INT_RANGES: dict[str, tuple[int, int]] = {"viz.nice": (-20, 19), "viz.frames_per_message": (1, 1000)}
 
 
 class InvalidDefaultError(InvalidInputError):

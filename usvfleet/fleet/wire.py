@@ -5,7 +5,8 @@ exist and a viewer's frame every few steps (N vessels; ``bench/bench_limit.py``
 counts them on a running fleet)::
 
     plant --truth/tick--> link               truth + on-board data of step k, the vessels' radio tx count of step k-1
-    plant --truth/frame-> viz                the same, every viz.scalar_period_s of simulation time only
+    plant --truth/frame-> viz                the same, every viz.scalar_period_s of simulation time only,
+                                             viz.frames_per_message of them per message
     link  --step/<i>----> vessel i           its on-board data + every radio delivery of step k
     vessel i --radio/tx/<i>--> link          (only when it transmits, before its command)
     vessel i --cmd/<i>-------> plant
@@ -43,8 +44,10 @@ key                format                       fields
 ================== ============================ ==========================================
 truth/tick         ``<QdI`` + f64 x (2 + 6N)    k, t, radio tx count of the vessels at step k-1,
                                                 leader x y, x y psi per vessel, u v r per vessel
-truth/frame        as truth/tick                the viewer's copy, at the steps where
-                                                ``t >= previous frame + viz.scalar_period_s``
+truth/frame        truth/tick x 1..F            the viewer's copies of the ticks of the steps where
+                                                ``t >= previous frame + viz.scalar_period_s``,
+                                                F = ``viz.frames_per_message`` per message
+                                                (fewer in the last one; the stop tick alone)
 step/<i>, i >= 1   ``<Qd4dH`` + deliveries      k, t, u, v, r, psi of vessel i, number of deliveries m;
                                                 then m times ``<HH`` sender, length + payload bytes,
                                                 in the step's delivery order
@@ -139,12 +142,30 @@ def tick_step(payload: bytes) -> int:
 
 def unpack_tick(payload: bytes, n: int) -> Tick:
     """Parse a ``truth/tick`` of a fleet of ``n`` vessels; raises :class:`WireError` on any other size."""
-    if len(payload) != TICK_HEAD.size + 8 * (2 + 6 * n):
+    if len(payload) != tick_size(n):
         raise WireError(f"tick of {len(payload)} bytes for {n} vessels")
     k, t, tx = TICK_HEAD.unpack_from(payload)
     body = np.frombuffer(payload, dtype="<f8", offset=TICK_HEAD.size)
     pose = body[2 : 2 + 3 * n].reshape(n, 3)
     return Tick(k, t, tx, (float(body[0]), float(body[1])), pose[:, :2], pose[:, 2], body[2 + 3 * n :].reshape(n, 3))
+
+
+def tick_size(n: int) -> int:
+    """Bytes of one ``truth/tick`` of a fleet of ``n`` vessels (the stop tick is its header only)."""
+    return TICK_HEAD.size + 8 * (2 + 6 * n)
+
+
+def split_frames(payload: bytes, n: int) -> list[bytes]:
+    """The ticks of one ``truth/frame`` message (one or several, concatenated; or the stop tick alone).
+
+    Raises :class:`WireError` if the payload is not a whole number of ticks of ``n`` vessels.
+    """
+    size = tick_size(n)
+    if len(payload) == TICK_HEAD.size and tick_step(payload) == STOP_STEP:
+        return [payload]
+    if not payload or len(payload) % size:
+        raise WireError(f"frame message of {len(payload)} bytes for ticks of {size}")
+    return [payload[o : o + size] for o in range(0, len(payload), size)]
 
 
 def pack_step(k: int, t_s: float, u: float, v: float, r: float, psi: float,

@@ -97,6 +97,8 @@ class PlantProcess:
         self.pub_frame = fp.publisher(keys.truth("frame"))
         self.frame_period_s = float(D.get("viz.scalar_period_s"))
         self.next_frame_t = 0.0
+        self.frames: list[bytes] = []  # due frames not published yet (viz.frames_per_message per message)
+        self.frames_per_message = max(1, int(D.get("viz.frames_per_message")))
         self.pub_clock_phase = fp.publisher(keys.stats("clock"))
         self.pub_progress = fp.publisher(keys.stats("progress"))
         self._queryables = [
@@ -133,11 +135,19 @@ class PlantProcess:
         # recording of a fleet run holds the frames an in-process run would log
         if t >= self.next_frame_t - 1e-9:
             self.next_frame_t = t + self.frame_period_s
-            self.pub_frame.put(tick)
+            self.frames.append(tick)
+            if len(self.frames) >= self.frames_per_message:
+                self._publish_frames()
+
+    def _publish_frames(self) -> None:
+        if self.frames:
+            self.pub_frame.put(b"".join(self.frames))
+            self.frames = []
 
     def _publish_stop(self) -> None:
         stop = pack_stop_tick(self.plant.t_s, self.tx_prev)
         self.pub_tick.put(stop)
+        self._publish_frames()  # the viewer's last frames, then the end
         self.pub_frame.put(stop)
 
     # ------------------------------------------------------------ run

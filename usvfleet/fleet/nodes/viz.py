@@ -3,15 +3,18 @@
 ``python -m usvfleet.fleet.nodes.viz --run-dir DIR --router EP --run-id ID [viewer flags]``
 
 It subscribes to the plant's decimated copy of ground truth (``truth/frame``:
-the tick's format, at ``viz.scalar_period_s`` of simulation time), trigger events
+ticks at ``viz.scalar_period_s`` of simulation time, ``viz.frames_per_message``
+per message), trigger events
 (``stats/trigger/*``), link statistics (``stats/link``) and run events
 (``events``). The plant waits for its liveliness before the clock starts (it
 announces itself once its recording is open, so that the recording begins at
-t = 0) but never for its work: Zenoh's network thread only queues samples. The main loop logs every frame and
-every trigger and event, in order; a backlog is caught up after the run ends
-(the launcher waits for it). Of the frames, only those the logger wants are
-decoded (``viz.map_period_s``: 5 Hz map, ``viz.scalar_period_s``: 20 Hz plots,
-in simulation time); rows go to Rerun in columns (:mod:`usvfleet.viz.columns`).
+t = 0) but never for its work: Zenoh's network thread only queues samples. The
+main loop logs every frame and every trigger and event, in order, a batch per
+wake-up (at least ``viz.batch_s`` of wall time between two); a backlog is
+caught up after the run ends (the launcher waits for it). Of the frames, only
+those the logger wants are decoded (``viz.map_period_s``: 5 Hz map,
+``viz.scalar_period_s``: 20 Hz plots, in simulation time); rows go to Rerun in
+columns (:mod:`usvfleet.viz.columns`).
 The process runs at a lower CPU priority (``viz.nice``) so that it never takes
 a core from the clock.
 """
@@ -27,7 +30,7 @@ from pathlib import Path
 
 from usvfleet.config import defaults
 from usvfleet.fleet.node import FleetProcess, add_process_args, run_main
-from usvfleet.fleet.wire import STOP_STEP, TICK_HEAD, TRIGGER, WireError, sender_of, unpack_tick
+from usvfleet.fleet.wire import STOP_STEP, TICK_HEAD, TRIGGER, WireError, sender_of, split_frames, unpack_tick
 from usvfleet.output.checkpoint import Periodic
 from usvfleet.viz.cli import ViewerOptions, add_viewer_args
 
@@ -70,6 +73,7 @@ def main(argv: list[str] | None = None) -> int:
         # the file is flushed no more often than the live period (viz.live_flush_s). When the viewer
         # shares the file's stream (viz.live_stream = "full") this also spaces the messages it gets.
         live = viz.live_log is not None or bool(getattr(viz.rec, "live", False))
+        batch_s = float(defaults.get("viz.batch_s"))
         checkpoint = Periodic(max(float(defaults.get("fleet.checkpoint_s")), float(defaults.get("viz.live_flush_s")))
                               if live else None)
         while not done and not fp.stop.is_set():
@@ -77,6 +81,8 @@ def main(argv: list[str] | None = None) -> int:
                 viz.flush()
             frames = [fp.inbox.get()]
             fp.mark_clock("start")  # first sample: the clock runs (only the first call counts)
+            if batch_s > 0:  # let the batch gather (see viz.batch_s); a stop cuts the wait short
+                fp.stop.wait(batch_s)
             while True:  # drain what is queued
                 try:
                     frames.append(fp.inbox.get_nowait())
@@ -122,12 +128,13 @@ def _take(viz, fp: FleetProcess, item, link_state: dict[str, str] | None,
             d = json.loads(payload)
             viz.event(float(d["t_s"]), str(d["text"]), str(d.get("level", "INFO")))
         elif kind == "tick" and not done:  # every frame: the plant already sends only the due ones
-            k, t, _tx = TICK_HEAD.unpack_from(payload)
-            if k == STOP_STEP:
-                return link_state, True
-            if viz.state_due(float(t)):  # decimated: otherwise not decoded at all
-                tick = unpack_tick(payload, fp.params.n)
-                viz.state(int(k), float(t), tick.xy.copy(), tick.psi.copy(), tick.leader_xy, link_state)
+            for frame in split_frames(payload, fp.params.n):  # several per message (viz.frames_per_message)
+                k, t, _tx = TICK_HEAD.unpack_from(frame)
+                if k == STOP_STEP:
+                    return link_state, True
+                if viz.state_due(float(t)):  # decimated: otherwise not decoded at all
+                    tick = unpack_tick(frame, fp.params.n)
+                    viz.state(int(k), float(t), tick.xy.copy(), tick.psi.copy(), tick.leader_xy, link_state)
     except (struct.error, ValueError, KeyError, TypeError, WireError) as err:
         fp.counters.malformed += 1
         if fp.counters.malformed <= 3:
