@@ -850,7 +850,7 @@ def test_current_and_drops_on_the_map_in_the_fleet(tmp_path: Path) -> None:
     assert proc.returncode == 0, err[-2000:]
     # the viz process may skip a stale truth frame under load: one map period more than in-process
     _assert_current_and_drops(out / "recording.rrd", out / "radio.csv", max_lag_s=0.6 + 1e-6)
-    # flushed every checkpoint (fleet.checkpoint_s) during the run, compacted at its end
+    # flushed every checkpoint (viz.checkpoint_s) during the run, compacted at its end
     per_entity: dict[str, int] = {}
     for chunk in RrdReader(out / "recording.rrd").stream():
         if not chunk.is_static and chunk.entity_path != "/__properties":

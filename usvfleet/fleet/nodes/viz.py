@@ -68,14 +68,15 @@ def main(argv: list[str] | None = None) -> int:
         fp.announce()
         done = False
         link_state: dict[str, str] | None = None
-        # the recording reaches the file at least this often. Every flush is one chunk per entity, built
-        # in Python (most of this process's CPU): with a live viewer, whose stream costs its own share,
-        # the file is flushed no more often than the live period (viz.live_flush_s). When the viewer
-        # shares the file's stream (viz.live_stream = "full") this also spaces the messages it gets.
+        # the recording reaches the file at least every viz.checkpoint_s. Every flush is one chunk per
+        # entity (about 0.1 ms each, most of it in Rerun's native call): with a live viewer, whose stream
+        # costs its own share, the file is flushed no more often than the live period (viz.live_flush_s).
+        # When the viewer shares the file's stream (viz.live_stream = "full") this also spaces the
+        # messages it gets.
         live = viz.live_log is not None or bool(getattr(viz.rec, "live", False))
         batch_s = float(defaults.get("viz.batch_s"))
-        checkpoint = Periodic(max(float(defaults.get("fleet.checkpoint_s")), float(defaults.get("viz.live_flush_s")))
-                              if live else None)
+        checkpoint = Periodic(max(float(defaults.get("viz.checkpoint_s")),
+                                  float(defaults.get("viz.live_flush_s")) if live else 0.0))
         while not done and not fp.stop.is_set():
             if checkpoint.due():
                 viz.flush()
