@@ -1,9 +1,18 @@
-"""Benchmark: cost of FleetLogger calls in microseconds.
+"""Benchmark: cost of FleetLogger calls in microseconds, and of a paper run's recording.
 
 Run with ``CI=true .venv/bin/python bench/bench_viz.py [--vessels 5 50] [--rrd DIR]``.
 It logs a synthetic run (plant step 10 ms, default throttles) to an ``.rrd``
 file in a temporary folder and prints, per fleet size, the mean cost per
 plant step of ``log_state`` and the cost of each kind of call.
+
+With ``--paper [--flush-every 5 20] [--reps 3]`` it instead replays what the
+viz process gets in a run of the paper scenario (truth at every step, link
+counters, triggers and events, captured from the in-process runtime) into
+:class:`usvfleet.output.runviz.RunViz`, flushing the file every so many
+seconds of simulation time as the fleet's checkpoints do (5 s of simulation:
+0.5 s of wall time at 10x real time; 20 s: 2 s), and prints the CPU time of
+the whole recording and of each kind of call, in ms per run (the least of
+``--reps`` replays).
 """
 
 from __future__ import annotations
@@ -118,14 +127,101 @@ def bench(n: int, steps: int, dt: float, out_dir: Path) -> dict[str, float]:
     }
 
 
+def paper_inputs() -> list[tuple]:
+    """What a viz process gets in a paper run, in order: ``("state", k, t, xy, psi, leader, link_state)``,
+    ``("link", k, t, counters)`` every ``viz.link_stats_period_s``, ``("trigger", k, t, vessel, index)``
+    and ``("event", k, t, text)``, captured from the in-process runtime."""
+    import copy
+
+    from usvfleet.config import defaults as D
+    from usvfleet.config import scenario as S
+    from usvfleet.inproc import simulate
+
+    items: list[tuple] = []
+    period_s = float(D.get("viz.link_stats_period_s"))
+    next_link = [0.0]
+
+    def on_step(k, t, plant, links) -> None:
+        items.append(("state", k, t, plant.positions().copy(), plant.psi.copy(), tuple(plant.leader_position()),
+                      dict(links.link_state() or {})))
+        if t + 1e-9 >= next_link[0]:
+            next_link[0] = t + period_s
+            items.append(("link", k, t, copy.deepcopy(links.counters())))
+
+    def on_trigger(k, t, vid, index) -> None:
+        items.append(("trigger", k, t, vid, None if index is None else tuple(index)))
+
+    def on_event(t, text) -> None:
+        items.append(("event", 0, t, text))
+
+    simulate(S.load("paper"), on_step=on_step, on_trigger=on_trigger, on_event=on_event)
+    return items
+
+
+def replay_paper(items: list[tuple], flush_every_s: float, out_dir: Path) -> dict[str, float]:
+    """CPU time (ms) of recording ``items`` (:func:`paper_inputs`), flushed every ``flush_every_s`` of simulation time.
+
+    Returns the total and its parts: ``map`` and ``scalar`` frames, ``link`` snapshots, ``trigger`` and
+    ``event`` calls, ``skip`` (steps with nothing due) and ``flush`` (the checkpoints and the last flush).
+    """
+    from usvfleet.config import scenario as S
+    from usvfleet.output.runviz import RunViz
+
+    viz = RunViz(S.load("paper"), ViewerOptions(rrd=out_dir / "paper.rrd"), run_name="bench-paper")
+    acc: dict[str, float] = {}
+    next_flush = flush_every_s
+    for item in items:
+        kind, k, t = item[:3]
+        t0 = time.thread_time()
+        if kind == "state":
+            if viz.state_due(t):
+                maps = viz.log.stats.map_frames
+                viz.state(k, t, item[3], item[4], item[5], item[6] or None)
+                kind = "map" if viz.log.stats.map_frames != maps else "scalar"
+            else:
+                kind = "skip"
+        elif kind == "link":
+            viz.link_stats(t, item[3], step=k)
+        elif kind == "trigger":
+            viz.trigger(t, item[3], item[4], step=k)
+        else:
+            viz.event(t, item[3], "WARN")
+        acc[kind] = acc.get(kind, 0.0) + time.thread_time() - t0
+        if t >= next_flush:
+            t0 = time.thread_time()
+            viz.flush()
+            acc["flush"] = acc.get("flush", 0.0) + time.thread_time() - t0
+            next_flush += flush_every_s
+    t0 = time.thread_time()
+    viz.log.flush()
+    acc["flush"] = acc.get("flush", 0.0) + time.thread_time() - t0
+    viz.close()
+    acc["total"] = sum(acc.values())
+    return {key: 1e3 * v for key, v in acc.items()}
+
+
 def main(argv: list[str] | None = None) -> int:
-    """Run the benchmark and print one JSON line per fleet size."""
+    """Run the benchmark and print one JSON line per fleet size (or per flush interval with ``--paper``)."""
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--vessels", type=int, nargs="+", default=[5, 50])
     ap.add_argument("--steps", type=int, default=4000, help="plant steps (default 4000 = 40 s at 10 ms)")
     ap.add_argument("--dt", type=float, default=0.01)
     ap.add_argument("--rrd", type=Path, default=None, help="keep the recordings in this folder")
+    ap.add_argument("--paper", action="store_true", help="replay a paper run's viz inputs instead")
+    ap.add_argument("--flush-every", type=float, nargs="+", default=[5.0, 20.0],
+                    help="with --paper: simulated seconds between two flushes (one line each)")
+    ap.add_argument("--reps", type=int, default=3, help="with --paper: replays per line (the least is printed)")
     args = ap.parse_args(argv)
+    if args.paper:
+        items = paper_inputs()
+        for every in args.flush_every:
+            runs = []
+            for _ in range(max(1, args.reps)):
+                with tempfile.TemporaryDirectory() as tmp:
+                    runs.append(replay_paper(items, every, Path(tmp)))
+            best = {key: min(r.get(key, 0.0) for r in runs) for key in runs[0]}
+            print(json.dumps({"flush_every_sim_s": every, **{f"{k}_ms": round(v, 1) for k, v in sorted(best.items())}}))
+        return 0
     with tempfile.TemporaryDirectory() as tmp:
         out = args.rrd or Path(tmp)
         out.mkdir(parents=True, exist_ok=True)
