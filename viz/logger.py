@@ -305,6 +305,7 @@ class FleetLogger:
         self._desired: dict[str, float] = {}
         self._edge_desired = np.zeros(0)
         self._desired_unique = np.zeros(0)
+        self._edge_rows = np.zeros((0, 2), dtype=np.int64)
         self._styled: set[int] = set()
         self._bounds: tuple[float, float, float, float] | None = None
         self._step = 0
@@ -418,6 +419,9 @@ class FleetLogger:
             self._edges = [(int(a), int(b)) for a, b in edges]
             self._leader_links = [int(v) for v in leader_links]
             self._link_colors_of = self._anchors_of = None  # new nodes and links: nothing cached holds
+            # rows of each neighbour pair's two vessels in a frame (-1: a vessel not in the fleet)
+            self._edge_rows = np.array([[self._index.get(a, -1), self._index.get(b, -1)] for a, b in self._edges],
+                                       dtype=np.int64).reshape(-1, 2)
             self._desired = _desired_lookup(desired_distance_m)
             desired = []
             for a, b in self._edges:
@@ -975,14 +979,11 @@ class FleetLogger:
             self._row(E.ERROR_SURGE, "scalars", t, None, body[:, 0].copy())
             self._row(E.ERROR_SWAY, "scalars", t, None, body[:, 1].copy())
         if self._edges:
-            dist = np.empty(len(self._edges))
-            for k, (a, b) in enumerate(self._edges):
-                ia, ib = self._index.get(a), self._index.get(b)
-                if ia is None or ib is None or ia >= len(pos) or ib >= len(pos):
-                    dist[k] = math.nan
-                else:
-                    d = pos[ia] - pos[ib]
-                    dist[k] = math.hypot(d[0], d[1])
+            ia, ib = self._edge_rows[:, 0], self._edge_rows[:, 1]
+            known = (ia >= 0) & (ib >= 0) & (ia < len(pos)) & (ib < len(pos))
+            dist = np.full(len(ia), math.nan)
+            d = pos[ia[known]] - pos[ib[known]]
+            dist[known] = np.hypot(d[:, 0], d[:, 1])
             if self.packed:
                 self._row(E.DISTANCE_ACTUAL, "scalars", t, None, np.concatenate([dist, self._desired_unique]))
             else:
