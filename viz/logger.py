@@ -896,14 +896,11 @@ class FleetLogger:
 
     def _log_links(self, t: float, pos: np.ndarray, leader: np.ndarray, link_state: Mapping[str, str] | None) -> None:
         pair_colors, leader_colors = self._colors_of_links(link_state)
-        strips, colors = [], []
-        for (a_id, b_id), color in zip(self._edges, pair_colors):
-            a, b = self._where(a_id, pos, leader), self._where(b_id, pos, leader)
-            if a is None or b is None:
-                continue
-            strips.append(np.stack([a, b]))
-            colors.append(color)
-        self._lines(E.LINKS, t, strips, colors)
+        ia, ib = self._edge_rows[:, 0], self._edge_rows[:, 1]
+        drawn = (ia >= 0) & (ib >= 0) & (ia < len(pos)) & (ib < len(pos))
+        drawn[drawn] = np.isfinite(pos[ia[drawn]]).all(axis=1) & np.isfinite(pos[ib[drawn]]).all(axis=1)
+        ends = np.stack([pos[ia[drawn]], pos[ib[drawn]]], axis=1)  # (links drawn, 2 ends, xy)
+        self._lines(E.LINKS, t, list(ends), [c for c, ok in zip(pair_colors, drawn.tolist()) if ok])
         strips, colors = [], []
         for v, color in zip(self._leader_links, leader_colors):
             a, b = self._where(0, pos, leader), self._where(v, pos, leader)
