@@ -880,3 +880,43 @@ def test_viz_process_refuses_malformed_link_statistics() -> None:
     for payload in bad:
         with pytest.raises(ValueError):
             link_stats_message(payload)
+
+
+def test_viz_process_counts_and_drops_malformed_samples(tmp_path: Path) -> None:
+    """Non-finite times and malformed statistics are counted and dropped; the samples around them are logged."""
+    import struct as _struct
+    from types import SimpleNamespace
+
+    from usvfleet.config import scenario as S
+    from usvfleet.fleet.nodes.viz import _take
+    from usvfleet.fleet.wire import TRIGGER, pack_tick
+    from usvfleet.output.runviz import RunViz
+    from usvfleet.viz.cli import ViewerOptions
+
+    sc = S.load("paper")
+    fp = SimpleNamespace(counters=SimpleNamespace(malformed=0), params=S.resolve(sc))
+    n = fp.params.n
+    viz = RunViz(sc, ViewerOptions(rrd=tmp_path / "r.rrd"), run_name="malformed")
+    try:
+        def frame(t: float) -> bytes:
+            return pack_tick(1, t, 0, (0.0, 0.0), *(np.zeros(n) for _ in range(6)))
+
+        items = [
+            ("trigger", "usvfleet/r/stats/trigger/2", TRIGGER.pack(3, math.inf, 1, 2), None),
+            ("trigger", "usvfleet/r/stats/trigger/2", TRIGGER.pack(3, 0.03, 1, 2), None),
+            ("event", "usvfleet/r/events", b'{"t_s": "inf", "text": "x"}', None),
+            ("event", "usvfleet/r/events", b'{"t_s": 0.5, "text": "fine"}', None),
+            ("tick", "usvfleet/r/truth/frame", frame(math.nan), None),
+            ("tick", "usvfleet/r/truth/frame", frame(0.0) + frame(0.05), None),
+            ("tick", "usvfleet/r/truth/frame", frame(0.1)[:-1], None),
+            ("link", "usvfleet/r/stats/link", b'{"t_s": 1, "counters": {"links": {"1->2": {"dropped": [1]}}}}', None),
+            ("trigger", "usvfleet/r/stats/trigger/2", _struct.pack("<Q", 1), None),
+        ]
+        state: dict | None = None
+        for item in items:
+            state, done = _take(viz, fp, item, state, False)
+            assert not done
+        assert fp.counters.malformed == 6
+        assert viz.log.stats.triggers == 1 and viz.log.stats.states_in == 2
+    finally:
+        viz.close()

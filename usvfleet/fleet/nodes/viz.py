@@ -161,6 +161,8 @@ def _take(viz, fp: FleetProcess, item, link_state: dict[str, str] | None,
     try:
         if kind == "trigger":
             k, t, ix, iy = TRIGGER.unpack(payload)
+            if not math.isfinite(t):
+                raise ValueError(f"trigger at t = {t}")
             vid = sender_of(key)
             if vid is not None:
                 viz.trigger(t, vid, (ix, iy), step=k)
@@ -170,12 +172,17 @@ def _take(viz, fp: FleetProcess, item, link_state: dict[str, str] | None,
             viz.link_stats(t_s, counters)
         elif kind == "event":
             d = json.loads(payload)
-            viz.event(float(d["t_s"]), str(d["text"]), str(d.get("level", "INFO")))
+            t_s = float(d["t_s"])
+            if not math.isfinite(t_s):
+                raise ValueError(f"event at t = {t_s}")
+            viz.event(t_s, str(d["text"]), str(d.get("level", "INFO")))
         elif kind == "tick" and not done:  # every frame: the plant already sends only the due ones
             for frame in split_frames(payload, fp.params.n):  # several per message (viz.frames_per_message)
                 k, t, _tx = TICK_HEAD.unpack_from(frame)
                 if k == STOP_STEP:
                     return link_state, True
+                if not math.isfinite(t):
+                    raise ValueError(f"frame at t = {t}")
                 if viz.state_due(float(t)):  # decimated: otherwise not decoded at all
                     tick = unpack_tick(frame, fp.params.n)
                     viz.state(int(k), float(t), tick.xy.copy(), tick.psi.copy(), tick.leader_xy, link_state)
