@@ -20,6 +20,7 @@ logged once, statically, by the caller; latest-at joins them with the rows.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from typing import Any, NamedTuple
 
@@ -108,7 +109,14 @@ class ColumnBuffer:
             ``text``: the line.
         extra : object, optional
             ``points``: labels; ``strips``: RGBA colours (M, 4); ``text``: the level.
+
+        Raises
+        ------
+        ValueError
+            If ``t_s`` is not finite, or ``kind`` is unknown or not the path's kind.
         """
+        if not math.isfinite(t_s):  # Rerun would refuse the entity's whole chunk at the flush, good rows too
+            raise ValueError(f"{path}: a row at t = {t_s} s (a finite time is needed)")
         rows = self._by_path.get(path)
         if rows is None:
             if kind not in KINDS:
