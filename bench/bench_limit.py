@@ -18,7 +18,8 @@ Prints, measured in this one run on this machine:
    start-up + shutdown wall time;
 4. the ratio CPU per step / (deliveries per step x ping-pong cost per message
    of their path + in-process compute per step) (target <= 1.3; for the runs with
-   viz also against the in-process compute with the same recording) and the real-time factor
+   viz also against the in-process compute with the same recording; and against a
+   ping-pong measured again right after each pair, since the VM's speed drifts) and the real-time factor
    with viz over without (target >= 0.9), per pair of runs (``--pairs``, in
    the order AB, BA, ...: the speed of a shared VM drifts) and their
    geometric mean;
@@ -140,6 +141,9 @@ def main(argv: list[str] | None = None) -> int:
     # favours neither side of the with / without viz ratio
     runs: dict[bool, list[dict]] = {True: [], False: []}
     pair_ratios = []
+    # the ping-pong again right after each pair (a third of the round trips): this VM's speed changes
+    # within a minute, and a pair is then compared with the transport's cost in the same minute too
+    nearby: dict[int, tuple[float, float]] = {}  # id of a run's summary -> (peer, router) ms per message
     for i in range(args.pairs):
         pair = {}
         for viz in ((True, False) if i % 2 == 0 else (False, True)):
@@ -147,6 +151,12 @@ def main(argv: list[str] | None = None) -> int:
             runs[viz].append(pair[viz])
             print(describe("fleet paper, viz + rrd" if viz else "fleet paper, no viz", pair[viz]))
         pair_ratios.append(pair[True]["realtime_factor"] / pair[False]["realtime_factor"])
+        near_router = measure(max(1, args.round_trips // 3))["cpu_per_msg_s"] * 1e3
+        near_peer = measure(max(1, args.round_trips // 3), peer=True)["cpu_per_msg_s"] * 1e3 if direct else near_router
+        print(f"  ping-pong after this pair: {near_peer:.3f} ms per message peer to peer, {near_router:.3f} ms "
+              "through the router")
+        for s in pair.values():
+            nearby[id(s)] = (near_peer, near_router)
 
     for name, viz in (("with viz", True), ("without viz", False)):
         for s in runs[viz]:
@@ -154,9 +164,12 @@ def main(argv: list[str] | None = None) -> int:
             on_path, routed = split_deliveries(s, direct)
             transport_ms = on_path * per_msg_direct_ms + routed * per_msg_ms
             limit = transport_ms + compute_ms
+            near_peer, near_router = nearby[id(s)]
+            near_limit = on_path * near_peer + routed * near_router + compute_ms
             print(f"  ratio {name:<12} CPU/step / (deliveries x ping-pong + compute) = "
                   f"{f['cpu_clock_per_step_ms']:.2f} / ({on_path:.1f} x {per_msg_direct_ms:.3f} + {routed:.1f} x "
-                  f"{per_msg_ms:.3f} + {compute_ms:.3f}) = {f['cpu_clock_per_step_ms'] / limit:.2f}  (target <= 1.3)")
+                  f"{per_msg_ms:.3f} + {compute_ms:.3f}) = {f['cpu_clock_per_step_ms'] / limit:.2f}  (target <= 1.3); "
+                  f"with the ping-pong after its pair {f['cpu_clock_per_step_ms'] / near_limit:.2f}")
             if viz:  # against the in-process compute of the same job: simulation and recording
                 print(f"  {'':<18} with the recording's compute in-process: {f['cpu_clock_per_step_ms']:.2f} / "
                       f"({transport_ms:.2f} + {compute_rec_ms:.3f}) = "
