@@ -202,7 +202,8 @@ def strips_array(strips: list[Any]) -> pa.Array:
     """Polylines as one Arrow ``LineStrip2D`` array, built in a few numpy calls.
 
     Rerun converts a list of strips one strip at a time in Python (about 10 us
-    each: most of a map frame's cost); an array of its own type it takes as is.
+    each, most of what a flush of the map's line layers cost); an array of its
+    own type it takes as is.
 
     Parameters
     ----------

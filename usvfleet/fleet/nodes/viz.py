@@ -113,6 +113,7 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def _number(x: object) -> bool:
+    """Whether ``x`` is a finite int or float (JSON's numbers; not a bool)."""
     return isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)
 
 
