@@ -226,8 +226,9 @@ DEFAULTS: dict[str, Any] = {
     # the viz process writes its recording to the file at least this often (s of wall time), so that a
     # kill -9 of it loses at most this much of the recording (the run goes on, and its time series, fate
     # log and summary keep fleet.checkpoint_s). A flush is one chunk per entity (~55 for the paper
-    # fleet, ~0.1 ms each): at fleet.checkpoint_s (0.5 s) the flushes were half of the process's CPU
-    # in a lockstep run, more the slower the run went (paper fleet: 0.35-0.38 against 0.19 ms per step)
+    # fleet, ~0.1 ms each): at fleet.checkpoint_s (0.5 s) the flushes were close to half of the
+    # recording's CPU in a lockstep run (bench/bench_viz.py --paper: 205 of 464 ms per paper run, 68 of
+    # 257 at this period), more the slower the run went
     "viz.checkpoint_s": 2.0,
     # what a live viewer (--serve, --connect, --viewer) gets: "decimated" (its own lighter stream:
     # the map at viz.live_map_period_s, plots at viz.live_scalar_period_s, no detail plots, layers
