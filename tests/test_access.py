@@ -299,7 +299,9 @@ def _attack_data_path(out: Path, run: dict, keys: Keys, fuzz_keys: list[str], se
 def test_attacked_and_fuzzed_fleet_equals_the_unattacked_run(tmp_path):
     """>= 100,000 random payloads of 0-64 bytes on every key, plus forgeries, from sessions not admitted to them."""
     out = tmp_path / "attacked"
-    duration = 12.0
+    # long enough that the data-path attack, which connects once the clock runs, is admitted before the
+    # run ends: 12 s took under a second in a fast minute, and the data endpoints had closed by then
+    duration = 40.0
     argv = [sys.executable, "-m", "usvfleet.cli", "run", "--scenario", "paper", "--duration", str(duration),
             "--out", str(out), "--no-figures", "--quiet", "--no-rrd"]
     proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, start_new_session=True,
@@ -317,15 +319,21 @@ def test_attacked_and_fuzzed_fleet_equals_the_unattacked_run(tmp_path):
         keys = Keys(run["run_id"])
         # no password on any child's command line; each child is told where its own file is
         time.sleep(0.5)  # let the children start
+        inspected = 0
         for pid in children_of(proc.pid):
-            cmdline = Path(f"/proc/{pid}/cmdline").read_bytes()
-            env = Path(f"/proc/{pid}/environ").read_bytes().split(b"\0")
+            try:
+                cmdline = Path(f"/proc/{pid}/cmdline").read_bytes()
+                env = Path(f"/proc/{pid}/environ").read_bytes().split(b"\0")
+            except (FileNotFoundError, ProcessLookupError):
+                continue  # it exited since it was listed: nothing left to read
+            inspected += 1
             for c in (participant_credentials(out / "access", n) for n in ("plant", "link", "vessel-1")):
                 assert c.password.encode() not in cmdline
             # the router reads the access folder itself; the spawner has no session, and the children it
             # forks get their environment through its pipe (/proc/PID/environ shows the spawner's)
             if b"usvfleet.fleet.router" not in cmdline and b"usvfleet.fleet.forkserver" not in cmdline:
                 assert any(e.startswith(ENV_CREDENTIALS.encode() + b"=") for e in env)
+        assert inspected, "no child of the launcher to inspect"
         # an outsider without credentials is refused at the door
         with pytest.raises(zenoh.ZError):
             _open(run["router"], None, timeout_s=1.0).close()
