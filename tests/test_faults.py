@@ -163,12 +163,13 @@ def test_kill_9_of_the_viz_is_reported_and_the_run_goes_on(tmp_path):
     from usvfleet.viz.reader import verify_recording
 
     out = tmp_path / "viz-killed"
-    proc, err = _kill_9_mid_run(out, "viz", 1.5, 240, duration=20.0)
+    # 40 s: a 20-s run took 1.5 s of clock in a fast minute, the moment of the kill
+    proc, err = _kill_9_mid_run(out, "viz", 1.0, 240, duration=40.0)
     assert proc.returncode == 0, err[-2000:]
     assert "viz process died" in err
     summary = json.loads((out / "summary.json").read_text())
     assert summary["status"] == "completed" and summary["processes_lost"] == ["viz"]
-    assert summary["steps"] == 2000
+    assert summary["steps"] == 4000
     verify_recording(out / "recording.rrd")  # raises if rerun rrd verify rejects it
 
 
