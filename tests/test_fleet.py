@@ -214,7 +214,9 @@ def test_malformed_radio_payload_is_counted_and_dropped(tmp_path, data_path):
     to the plant's data endpoint with that vessel's credentials) are tried there.
     """
     out = tmp_path / "malformed"
-    proc = start_run(out, duration=20.0, defaults={"fleet.data_path": data_path})
+    # 40 s: the faulty participant's messages must come while the clock runs (20 s took about 1.5 s of
+    # clock in a fast minute, about what the router variant needs)
+    proc = start_run(out, duration=40.0, defaults={"fleet.data_path": data_path})
     try:
         wait_for(lambda: (out / "run.json").exists(), 60, "run.json")
         run = json.loads((out / "run.json").read_text())

@@ -180,12 +180,12 @@ def _wait_text(path: Path, text: str, timeout_s: float, proc: subprocess.Popen |
         time.sleep(0.05)
 
 
-def _assert_equals_inprocess(plant_out: Path, tmp_path: Path) -> dict:
+def _assert_equals_inprocess(plant_out: Path, tmp_path: Path, duration_s: float = DURATION_S) -> dict:
     summary = json.loads((plant_out / "summary.json").read_text())
     assert summary["status"] == "completed", summary.get("error")
-    sc = S.load("paper").with_overrides(duration_s=DURATION_S)
+    sc = S.load("paper").with_overrides(duration_s=duration_s)
     ref = simulate(sc, tmp_path / "inproc")
-    assert summary["steps"] == round(DURATION_S / sc.dt_s)
+    assert summary["steps"] == round(duration_s / sc.dt_s)
     fleet_ts = np.load(plant_out / "timeseries.npz")
     ref_ts = np.load(tmp_path / "inproc" / "timeseries.npz")
     assert np.array_equal(fleet_ts["positions"], ref_ts["positions"])  # bit for bit
@@ -233,7 +233,10 @@ def test_two_routers_peering_ride_out_a_link_drop(hosts: Hosts, tmp_path: Path) 
     hosts.start("c", _router(router_c, router_b, access=None), tmp_path / "router-c.log")
     _wait_text(tmp_path / "router-b.log", "READY", 30)
     _wait_text(tmp_path / "router-c.log", "READY", 30)
-    plant = hosts.start("b", _cli("--scenario", "paper", "--duration", str(DURATION_S), "--router", router_b,
+    # longer than the others: the outage must begin while the clock runs (4 s of simulation can take
+    # less than a second of clock)
+    duration_s = 20.0
+    plant = hosts.start("b", _cli("--scenario", "paper", "--duration", str(duration_s), "--router", router_b,
                                   "--allow-remote", "--run-id", "mh2", "--no-access-control", "--only", "plant,link,leader",
                                   "--out", str(tmp_path / "b")), tmp_path / "b.log")
     vessels = hosts.start("c", _cli("--fetch-scenario", "--router", router_c, "--allow-remote", "--run-id", "mh2", "--no-access-control",
@@ -249,7 +252,7 @@ def test_two_routers_peering_ride_out_a_link_drop(hosts: Hosts, tmp_path: Path) 
     assert not finished_during_outage, "the run ended before the link came back: the outage was not mid-run"
     assert _wait(plant, tmp_path / "b.log") == 0, (tmp_path / "b.log").read_text()[-3000:]
     assert _wait(vessels, tmp_path / "c.log") == 0, (tmp_path / "c.log").read_text()[-3000:]
-    _assert_equals_inprocess(tmp_path / "b", tmp_path)
+    _assert_equals_inprocess(tmp_path / "b", tmp_path, duration_s)
     plant_info = json.loads((tmp_path / "b" / "plant.json").read_text())
     assert plant_info["wall_s"] >= outage_s  # the clock phase waited through the outage
 
