@@ -462,7 +462,9 @@ def test_served_fleet_run_is_joined_by_a_remote_viewer(tmp_path):
 
     port = free_loopback_port()
     out = tmp_path / "served"
-    proc = start_run(out, "--serve", "--serve-port", str(port), duration=8.0)
+    # 20 s: the viewer joins once the clock runs, and the served endpoint closes with the run (8 s of
+    # simulation took well under a second of clock in a fast minute)
+    proc = start_run(out, "--serve", "--serve-port", str(port), duration=20.0)
     capture = RemoteCapture(f"rerun+http://127.0.0.1:{port}/proxy", tmp_path / "remote.rrd")
     try:
         wait_for(lambda: clock_started(out), 90, "clock start")
