@@ -208,8 +208,8 @@ DEFAULTS: dict[str, Any] = {
     # plant takes a truth frame for the viz process at this rate (every 5 steps at dt 10 ms)
     "viz.scalar_period_s": 0.05,
     # ... and sends them this many at a time (one message per 0.2 s of simulation time, the map's rate):
-    # a quarter of the messages through the router and into the viz process; a live view lags by at
-    # most (this - 1) x viz.scalar_period_s of simulation time more
+    # a quarter of the messages through the router and into the viz process. No frame waits longer than
+    # viz.batch_s of wall time for its batch, so a live view lags by at most that much more
     "viz.frames_per_message": 4,
     # link-counter snapshots for the plots and the drop marks, in simulation time (s)
     "viz.link_stats_period_s": 0.2,

@@ -47,7 +47,8 @@ truth/tick         ``<QdI`` + f64 x (2 + 6N)    k, t, radio tx count of the vess
 truth/frame        truth/tick x 1..F            the viewer's copies of the ticks of the steps where
                                                 ``t >= previous frame + viz.scalar_period_s``,
                                                 F = ``viz.frames_per_message`` per message
-                                                (fewer in the last one; the stop tick alone)
+                                                (fewer when the first has waited ``viz.batch_s``
+                                                of wall time, and in the last; the stop tick alone)
 step/<i>, i >= 1   ``<Qd4dH`` + deliveries      k, t, u, v, r, psi of vessel i, number of deliveries m;
                                                 then m times ``<HH`` sender, length + payload bytes,
                                                 in the step's delivery order

@@ -99,6 +99,8 @@ class PlantProcess:
         self.next_frame_t = 0.0
         self.frames: list[bytes] = []  # due frames not published yet (viz.frames_per_message per message)
         self.frames_per_message = max(1, int(D.get("viz.frames_per_message")))
+        self.frames_held_s = float(D.get("viz.batch_s"))  # longest wait of a frame for its batch (wall)
+        self.frames_since = 0.0  # monotonic time of the first frame waiting
         self.pub_clock_phase = fp.publisher(keys.stats("clock"))
         self.pub_progress = fp.publisher(keys.stats("progress"))
         self._queryables = [
@@ -135,9 +137,14 @@ class PlantProcess:
         # recording of a fleet run holds the frames an in-process run would log
         if t >= self.next_frame_t - 1e-9:
             self.next_frame_t = t + self.frame_period_s
+            if not self.frames:
+                self.frames_since = time.monotonic()
             self.frames.append(tick)
-            if len(self.frames) >= self.frames_per_message:
-                self._publish_frames()
+        # a batch is full, or its first frame has waited viz.batch_s of wall time (a paced run slower
+        # than real time would otherwise hold a live view back by several frame periods)
+        if self.frames and (len(self.frames) >= self.frames_per_message
+                            or time.monotonic() - self.frames_since >= self.frames_held_s):
+            self._publish_frames()
 
     def _publish_frames(self) -> None:
         if self.frames:
