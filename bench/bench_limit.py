@@ -143,7 +143,6 @@ def main(argv: list[str] | None = None) -> int:
     pair_ratios = []
     # the ping-pong again right after each pair (a third of the round trips): this VM's speed changes
     # within a minute, and a pair is then compared with the transport's cost in the same minute too
-    nearby: dict[int, tuple[float, float]] = {}  # id of a run's summary -> (peer, router) ms per message
     for i in range(args.pairs):
         pair = {}
         for viz in ((True, False) if i % 2 == 0 else (False, True)):
@@ -156,7 +155,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"  ping-pong after this pair: {near_peer:.3f} ms per message peer to peer, {near_router:.3f} ms "
               "through the router")
         for s in pair.values():
-            nearby[id(s)] = (near_peer, near_router)
+            s["ping_pong_after_ms"] = (near_peer, near_router)  # this bench's own field of the summary
 
     for name, viz in (("with viz", True), ("without viz", False)):
         for s in runs[viz]:
@@ -164,7 +163,7 @@ def main(argv: list[str] | None = None) -> int:
             on_path, routed = split_deliveries(s, direct)
             transport_ms = on_path * per_msg_direct_ms + routed * per_msg_ms
             limit = transport_ms + compute_ms
-            near_peer, near_router = nearby[id(s)]
+            near_peer, near_router = s["ping_pong_after_ms"]
             near_limit = on_path * near_peer + routed * near_router + compute_ms
             print(f"  ratio {name:<12} CPU/step / (deliveries x ping-pong + compute) = "
                   f"{f['cpu_clock_per_step_ms']:.2f} / ({on_path:.1f} x {per_msg_direct_ms:.3f} + {routed:.1f} x "

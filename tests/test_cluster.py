@@ -155,8 +155,14 @@ def test_sweep_on_dask_survives_a_killed_worker(tmp_path: Path) -> None:
             if "error" in result:
                 raise result["error"]
             assert result["value"]["ran"] == n_runs and result["value"]["failed"] == []
-            # the scheduler saw worker-a leave
-            assert set(w["name"] for w in watcher.scheduler_info()["workers"].values()) == {"worker-b"}
+            # the scheduler saw worker-a leave (it may have taken its runs back before it dropped the worker)
+            deadline = time.monotonic() + 30
+            while True:
+                names = {w["name"] for w in watcher.scheduler_info()["workers"].values()}
+                if names == {"worker-b"} or time.monotonic() > deadline:
+                    break
+                time.sleep(0.1)
+            assert names == {"worker-b"}
     finally:
         for proc in procs.values():
             if proc.poll() is None:

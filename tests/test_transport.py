@@ -502,6 +502,29 @@ def test_frame_messages_split_into_their_ticks() -> None:
         split_frames(ticks[0], n + 1)
 
 
+def test_link_statistics_of_another_shape_are_refused_whole() -> None:
+    """``stats/link`` of another shape raises WireError (its receivers count it and drop it), never a stray error."""
+    from usvfleet.fleet.wire import WireError, unpack_link_stats
+
+    good = {"t_s": 1.5, "link_state": {"1->2": "lossy"},
+            "counters": {"links": {"1->2": {"sent": 4, "delivered": 3, "dropped": {"loss": 1}, "bits_offered": 64,
+                                            "latency_mean_s": 0.01, "latency_p99_s": None, "queue_max": 1}},
+                         "total": {"sent": 4, "delivered": 3, "dropped": {"loss": 1}}}}
+    t, counters, states = unpack_link_stats(json.dumps(good).encode())
+    assert t == 1.5 and counters["links"]["1->2"]["dropped"] == {"loss": 1} and states == {"1->2": "lossy"}
+    bad = [b"not json", b"[]", b"{}", b'{"t_s": "1", "counters": {}}', b'{"t_s": NaN, "counters": {}}',
+           b'{"t_s": 1, "counters": []}', b'{"t_s": 1, "counters": {"links": []}}',
+           b'{"t_s": 1, "counters": {"links": {"1->2": {"dropped": [1]}}}}',
+           b'{"t_s": 1, "counters": {"links": {"1->2": {"dropped": 3}}}}',
+           b'{"t_s": 1, "counters": {"links": {"1->2": {"sent": "3"}}}}',
+           b'{"t_s": 1, "counters": {"links": {"1->2": {"sent": Infinity}}}}',
+           b'{"t_s": 1, "counters": {"total": {"dropped": {"loss": true}}}}',
+           b'{"t_s": 1, "counters": {}, "link_state": ["1->2"]}', b"[" * 100_000 + b"]" * 100_000]
+    for payload in bad:
+        with pytest.raises(WireError):
+            unpack_link_stats(payload)
+
+
 def test_publisher_block_reliable_by_default(fleet_router: str) -> None:
     keys = Keys("pub")
     with open_session(client_config(fleet_router)) as session:

@@ -8,7 +8,6 @@ Every child process runs in its own session, on loopback, and is stopped.
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import os
 import subprocess
@@ -857,29 +856,6 @@ def test_current_and_drops_on_the_map_in_the_fleet(tmp_path: Path) -> None:
         if not chunk.is_static and chunk.entity_path != "/__properties":
             per_entity[chunk.entity_path] = per_entity.get(chunk.entity_path, 0) + 1
     assert per_entity and max(per_entity.values()) <= 2, per_entity
-
-
-def test_viz_process_refuses_malformed_link_statistics() -> None:
-    """``stats/link`` of another shape is refused whole (counted as malformed), never handed to the logger."""
-    from usvfleet.fleet.nodes.viz import link_stats_message
-
-    good = {"t_s": 1.5, "link_state": {"1->2": "lossy"},
-            "counters": {"links": {"1->2": {"sent": 4, "delivered": 3, "dropped": {"loss": 1}, "bits_offered": 64,
-                                            "latency_mean_s": 0.01, "latency_p99_s": None, "queue_max": 1}},
-                         "total": {"sent": 4, "delivered": 3, "dropped": {"loss": 1}}}}
-    t, counters, states = link_stats_message(json.dumps(good).encode())
-    assert t == 1.5 and counters["links"]["1->2"]["dropped"] == {"loss": 1} and states == {"1->2": "lossy"}
-    bad = [b"not json", b"[]", b"{}", b'{"t_s": "1", "counters": {}}', b'{"t_s": NaN, "counters": {}}',
-           b'{"t_s": 1, "counters": []}', b'{"t_s": 1, "counters": {"links": []}}',
-           b'{"t_s": 1, "counters": {"links": {"1->2": {"dropped": [1]}}}}',
-           b'{"t_s": 1, "counters": {"links": {"1->2": {"dropped": 3}}}}',
-           b'{"t_s": 1, "counters": {"links": {"1->2": {"sent": "3"}}}}',
-           b'{"t_s": 1, "counters": {"links": {"1->2": {"sent": Infinity}}}}',
-           b'{"t_s": 1, "counters": {"total": {"dropped": {"loss": true}}}}',
-           b'{"t_s": 1, "counters": {}, "link_state": ["1->2"]}']
-    for payload in bad:
-        with pytest.raises(ValueError):
-            link_stats_message(payload)
 
 
 def test_viz_process_counts_and_drops_malformed_samples(tmp_path: Path) -> None:

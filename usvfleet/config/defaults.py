@@ -252,8 +252,7 @@ DEFAULTS: dict[str, Any] = {
     "viz.nice": 10,
     # the viz process wakes at most once per this many seconds of wall time and logs what came
     # meanwhile in one go: a wake-up per sample (~150 per second in a lockstep paper run) preempted
-    # the clock's processes each time and found its caches cold (a plot sample cost about 0.25 ms of
-    # CPU, 0.08 ms in a batch, instrumented lockstep paper runs); a live viewer's delay grows by as much
+    # the clock's processes each time and found its caches cold; a live viewer's delay grows by as much
     "viz.batch_s": 0.05,
 }
 

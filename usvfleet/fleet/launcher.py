@@ -50,7 +50,7 @@ from usvfleet.fleet.transport import (
     open_session,
     validate_endpoint,
 )
-from usvfleet.fleet.wire import TRIGGER, sender_of
+from usvfleet.fleet.wire import TRIGGER, sender_of, unpack_link_stats
 from usvfleet.output.record import ROWS_FILE, RunRecorder, process_figures, write_summary
 from usvfleet.output.rundir import RunDirError, prepare_run_dir
 
@@ -197,26 +197,17 @@ class Collector:
     def _on_json(self, attr: str):
         def cb(sample: zenoh.Sample) -> None:
             try:
-                data = json.loads(sample.payload.to_bytes())
-                if not isinstance(data, dict):
-                    raise ValueError("not an object")
                 if attr == "progress":
+                    data = json.loads(sample.payload.to_bytes())
+                    if not isinstance(data, dict):
+                        raise ValueError("not an object")
                     data["t_s"] = float(data.get("t_s", 0.0))
                     data["late_steps"] = int(data.get("late_steps", 0))
                     if not math.isfinite(data["t_s"]):
                         raise ValueError("t_s not finite")
-                else:
-                    counters = data.get("counters", {})
-                    total = counters.get("total", {}) if isinstance(counters, dict) else None
-                    if not isinstance(total, dict):
-                        raise ValueError("counters.total not an object")
-                    for key in ("sent", "bits_offered"):
-                        int(total.get(key, 0))
-                    dropped = total.get("dropped", {})
-                    if isinstance(dropped, dict):
-                        sum(int(x) for x in dropped.values())
-                    else:
-                        int(dropped)
+                else:  # the viz process's check of the same message: both drop the same ones
+                    t_s, counters, states = unpack_link_stats(sample.payload.to_bytes())
+                    data = {"t_s": t_s, "counters": counters, "link_state": states}
             except (ValueError, TypeError, AttributeError, OverflowError, RecursionError):
                 with self.lock:
                     self.malformed += 1

@@ -67,6 +67,9 @@ radio/tx/<i>       codec bytes                  the index pair (2 bytes), or a c
                                                 (``n_steps``: none)
 stats/trigger/<i>  ``<Qdii``                    k, t, index x, index y (raw strategy: 0, 0)
 stats/clock        JSON                         ``{"phase": "start" | "stop", "steps": ...}`` (the plant)
+stats/link         JSON                         ``{"t_s", "counters": {"links": {"i->j": {...}}, "total": {...}},
+                                                "link_state": {"i->j": state}}`` (the link emulator; checked
+                                                by :func:`unpack_link_stats`)
 stats/final/<name> JSON                         a process's final figures
 ================== ============================ ==========================================
 
@@ -84,8 +87,11 @@ tick as it comes with the transmissions that have arrived.
 
 from __future__ import annotations
 
+import json
+import math
 import struct
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -210,3 +216,48 @@ def sender_of(key: str) -> int | None:
     """Sender id from the last chunk of a ``radio/tx/<i>`` or ``cmd/<i>`` key."""
     tail = key.rsplit("/", 1)[-1]
     return int(tail) if tail.isdigit() else None
+
+
+def _finite_number(x: object) -> bool:
+    """Whether ``x`` is a finite int or float (JSON's numbers; not a bool)."""
+    return isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)
+
+
+def unpack_link_stats(payload: bytes) -> tuple[float, dict[str, Any], dict[str, str] | None]:
+    """``(t_s, counters, link_state)`` of a ``stats/link`` message, checked to have the link emulator's shape.
+
+    ``counters`` holds ``links`` (``"i->j"`` -> counters) and ``total``: every
+    field a finite number or null, ``dropped`` a map of reason -> count (a
+    count in ``total``). ``link_state`` maps ``"i->j"`` to a state, or is None.
+
+    Raises
+    ------
+    WireError
+        On anything else: its receivers (the viz process, the launcher) count it and drop it whole.
+    """
+    try:
+        d = json.loads(payload)
+    except (ValueError, RecursionError) as err:
+        raise WireError(f"stats/link: not JSON ({type(err).__name__})") from None
+    if not isinstance(d, dict) or not _finite_number(d.get("t_s")) or not isinstance(d.get("counters"), dict):
+        raise WireError("stats/link: not an object with a finite t_s and counters")
+    counters = d["counters"]
+    links, total = counters.get("links", {}), counters.get("total", {})
+    if not isinstance(links, dict) or not isinstance(total, dict):
+        raise WireError("stats/link: links and total must be objects")
+    for name, entry in [*links.items(), ("total", total)]:
+        if not isinstance(entry, dict):
+            raise WireError(f"stats/link: counters of {name!r} are not an object")
+        for field, value in entry.items():
+            if field == "dropped" and isinstance(value, dict):
+                if not all(isinstance(r, str) and _finite_number(n) for r, n in value.items()):
+                    raise WireError(f"stats/link: {name!r} dropped: counts by reason expected")
+            elif value is not None and not _finite_number(value):
+                raise WireError(f"stats/link: {name!r} {field}: a number expected")
+        if isinstance(entry.get("dropped"), (int, float)) and name != "total":
+            raise WireError(f"stats/link: {name!r} dropped: counts by reason expected")
+    states = d.get("link_state") or None
+    if states is not None and not (isinstance(states, dict)
+                                   and all(isinstance(k, str) and isinstance(v, str) for k, v in states.items())):
+        raise WireError("stats/link: link_state must map links to states")
+    return float(d["t_s"]), counters, states

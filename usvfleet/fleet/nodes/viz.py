@@ -31,7 +31,8 @@ from pathlib import Path
 
 from usvfleet.config import defaults
 from usvfleet.fleet.node import FleetProcess, add_process_args, run_main
-from usvfleet.fleet.wire import STOP_STEP, TICK_HEAD, TRIGGER, WireError, sender_of, split_frames, unpack_tick
+from usvfleet.fleet.wire import (STOP_STEP, TICK_HEAD, TRIGGER, WireError, sender_of, split_frames,
+                                 unpack_link_stats, unpack_tick)
 from usvfleet.output.checkpoint import Periodic
 from usvfleet.viz.cli import ViewerOptions, add_viewer_args
 
@@ -112,49 +113,6 @@ def main(argv: list[str] | None = None) -> int:
         fp.close()
 
 
-def _number(x: object) -> bool:
-    """Whether ``x`` is a finite int or float (JSON's numbers; not a bool)."""
-    return isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)
-
-
-def link_stats_message(payload: bytes) -> tuple[float, dict, dict[str, str] | None]:
-    """``(t_s, counters, link_state)`` of a ``stats/link`` message, checked to have the link emulator's shape.
-
-    ``counters`` holds ``links`` (``"i->j"`` -> counters) and ``total``: every
-    field a finite number or null, ``dropped`` a map of reason -> count (a count
-    in ``total``). ``link_state`` maps ``"i->j"`` to a state, or is None.
-
-    Raises
-    ------
-    ValueError
-        On anything else (the logger keeps state across snapshots: a malformed one
-        let in would spoil the ones after it).
-    """
-    d = json.loads(payload)
-    if not isinstance(d, dict) or not _number(d.get("t_s")) or not isinstance(d.get("counters"), dict):
-        raise ValueError("stats/link: not an object with a finite t_s and counters")
-    counters = d["counters"]
-    links, total = counters.get("links", {}), counters.get("total", {})
-    if not isinstance(links, dict) or not isinstance(total, dict):
-        raise ValueError("stats/link: links and total must be objects")
-    for name, entry in [*links.items(), ("total", total)]:
-        if not isinstance(entry, dict):
-            raise ValueError(f"stats/link: counters of {name!r} are not an object")
-        for field, value in entry.items():
-            if field == "dropped" and isinstance(value, dict):
-                if not all(isinstance(r, str) and _number(n) for r, n in value.items()):
-                    raise ValueError(f"stats/link: {name!r} dropped: counts by reason expected")
-            elif value is not None and not _number(value):
-                raise ValueError(f"stats/link: {name!r} {field}: a number expected")
-        if isinstance(entry.get("dropped"), (int, float)) and name != "total":
-            raise ValueError(f"stats/link: {name!r} dropped: counts by reason expected")
-    states = d.get("link_state") or None
-    if states is not None and not (isinstance(states, dict)
-                                   and all(isinstance(k, str) and isinstance(v, str) for k, v in states.items())):
-        raise ValueError("stats/link: link_state must map links to states")
-    return float(d["t_s"]), counters, states
-
-
 def _take(viz, fp: FleetProcess, item, link_state: dict[str, str] | None,
           done: bool) -> tuple[dict[str, str] | None, bool]:
     """Log one sample; returns the link states to draw on the next map frame and whether the run is over."""
@@ -168,8 +126,7 @@ def _take(viz, fp: FleetProcess, item, link_state: dict[str, str] | None,
             if vid is not None:
                 viz.trigger(t, vid, (ix, iy), step=k)
         elif kind == "link":
-            t_s, counters, states = link_stats_message(payload)
-            link_state = states
+            t_s, counters, link_state = unpack_link_stats(payload)
             viz.link_stats(t_s, counters)
         elif kind == "event":
             d = json.loads(payload)
@@ -187,7 +144,7 @@ def _take(viz, fp: FleetProcess, item, link_state: dict[str, str] | None,
                 if viz.state_due(float(t)):  # decimated: otherwise not decoded at all
                     tick = unpack_tick(frame, fp.params.n)
                     viz.state(int(k), float(t), tick.xy.copy(), tick.psi.copy(), tick.leader_xy, link_state)
-    except (struct.error, ValueError, KeyError, TypeError, WireError) as err:
+    except (struct.error, ValueError, KeyError, TypeError, RecursionError, WireError) as err:
         fp.counters.malformed += 1
         if fp.counters.malformed <= 3:
             print(f"viz: dropped a malformed {kind} sample: {err!r}", flush=True)
