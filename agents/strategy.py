@@ -129,6 +129,24 @@ class Strategy:
     def after_broadcast(self, agent: VesselAgent, t_s: float) -> None:
         """Called after ``agent`` broadcast at ``t_s`` (own value and sums updated)."""
 
+    def senses_at(self, agent: VesselAgent, t_s: float) -> bool:
+        """Whether ``agent``, in its state after this step, calls ``sense`` at ``t_s`` (its next step) for certain.
+
+        True only where :meth:`sample_due` at ``t_s`` will sense whatever the step brings (radio,
+        requests): the fleet's plant then takes the measurement in advance and sends it with the step
+        message, saving the vessel a query and its wait. A measurement taken and not used would draw
+        the plant's noise generator out of the in-process runtime's order, so where in doubt: False
+        (the default: the vessel queries when it senses).
+
+        Parameters
+        ----------
+        agent : VesselAgent
+            The vessel, after the step it has just computed.
+        t_s : float
+            Simulation time of the next step (s), computed as the step message will carry it.
+        """
+        return False
+
     def requests(self, agent: VesselAgent, t_s: float) -> list[int]:
         """Neighbours that ``agent`` asks at ``t_s`` to sample and broadcast at once (none by default)."""
         return []
@@ -189,6 +207,12 @@ class SelfTriggered(Strategy):
     def after_broadcast(self, agent, t_s):
         sx, sy = agent.slopes()
         agent.scheduler.on_own_trigger(t_s, sx, sy)
+
+    def senses_at(self, agent, t_s):
+        # sample_due tests the scheduled crossing first, before anything the step brings can move it
+        # (a neighbour's message only moves it when it has not come); the loss-tolerant rules only add
+        # samples to it
+        return agent.due(t_s)
 
 
 @register
@@ -459,6 +483,9 @@ class EventTriggered(Strategy):
     colour = "#ff7f0e"
     marker = "s"
 
+    def senses_at(self, agent, t_s):
+        return True  # continuous sensing: every step
+
     def sample_due(self, agent, t_s, psi_rad, changed, sense):
         measurement = sense()
         ex, ey = agent.error_from(measurement, psi_rad)
@@ -491,6 +518,9 @@ class EventTriggeredPredicted(Strategy):
     colour = "#8c564b"
     marker = "P"
 
+    def senses_at(self, agent, t_s):
+        return True  # continuous sensing: every step
+
     def sample_due(self, agent, t_s, psi_rad, changed, sense):
         measurement = sense()
         ex, ey = agent.error_from(measurement, psi_rad)
@@ -510,8 +540,11 @@ class _Periodic(Strategy):
     periodic = True
 
     def sample_due(self, agent, t_s, psi_rad, changed, sense):
+        return self.senses_at(agent, t_s), None
+
+    def senses_at(self, agent, t_s):
         last = agent.last_trigger_s
-        return last is None or t_s - last >= agent.cfg.period_s - DUE_EPS_S, None
+        return last is None or t_s - last >= agent.cfg.period_s - DUE_EPS_S
 
 
 @register

@@ -359,6 +359,11 @@ class VesselAgent:
         """Whether the scheduler's candidate time has come at ``t`` (s)."""
         return t >= self.scheduler.deadline_s - DUE_EPS_S
 
+    def senses_at(self, t_s: float) -> bool:
+        """Whether this vessel senses at ``t_s`` (s; its next step) for certain, whatever that step brings
+        (:meth:`usvfleet.agents.strategy.Strategy.senses_at`)."""
+        return self.strategy.senses_at(self, t_s)
+
     # ----------------------------------------------------------------- step
     def step(self, t_s: float, u_mps: float, v_mps: float, r_radps: float, psi_rad: float,
              inbox: Sequence[tuple[int, bytes]], sense: Callable[[], RelativeMeasurement]) -> StepResult:

@@ -70,7 +70,7 @@ def main() -> None:
 
             def on_step(sample: zenoh.Sample) -> None:
                 now = time.perf_counter()
-                k, _t, _u, _v, _r, _psi, deliveries = unpack_step(sample.payload.to_bytes())
+                k, _t, _u, _v, _r, _psi, deliveries, _sensed = unpack_step(sample.payload.to_bytes())
                 with lock:
                     arrivals.setdefault(k.to_bytes(8, "big"), now)
                     if deliveries:

@@ -238,9 +238,10 @@ def test_malformed_radio_payload_is_counted_and_dropped(tmp_path, data_path):
         with zenoh.open(config) as s:
             pub = s.declare_publisher(keys.cmd(3))
             wait_for(lambda: pub.matching_status.matching, 10, "the plant's command subscription")
-            # a faulty vessel's commands: not finite / announcing more than one transmission
-            pub.put(CMD.pack(10**9, float("nan"), 0.0, 0))
-            pub.put(CMD.pack(10**9 + 1, 0.0, 0.0, 7))
+            # a faulty vessel's commands: not finite / announcing more than one transmission / unknown flags
+            pub.put(CMD.pack(10**9, float("nan"), 0.0, 0, 0))
+            pub.put(CMD.pack(10**9 + 1, 0.0, 0.0, 7, 0))
+            pub.put(CMD.pack(10**9 + 2, 0.0, 0.0, 0, 0x80))
             time.sleep(0.5)
         code, _, err = finish(proc)
     finally:
@@ -252,7 +253,7 @@ def test_malformed_radio_payload_is_counted_and_dropped(tmp_path, data_path):
     if data_path == "router":
         assert summary["1"]["malformed_rx"] >= 5
         assert summary["2"]["malformed_rx"] >= 1
-    assert json.loads((out / "plant.json").read_text())["malformed_rx"] == 2
+    assert json.loads((out / "plant.json").read_text())["malformed_rx"] == 3
     assert summary["status"] == "completed"
 
 
@@ -383,13 +384,15 @@ def test_fleet_equals_inprocess_under_impairments(tmp_path):
 
 def test_fleet_equals_inprocess_with_the_change_code_and_requests(tmp_path):
     """coding = "change" (1/3/10-bit messages, per-message airtime) under loss, corruption and a partition,
-    with self-triggered-lt's requests (several messages of a vessel in one step)."""
+    with self-triggered-lt's requests (several messages of a vessel in one step), and noisy sensing: the
+    measurements taken in advance (fleet.sense_in_step) and the queries draw the noise in the same order."""
     f = _impaired_paper(tmp_path)
     sc = S.load(f)
     net = sc.network.model_dump(mode="json")
     net["default"].update(corrupt=0.05, rate_bps=300.0)  # airtime of 49, 51 or 58 bits: the queue sees the size
     sc = sc.with_overrides(duration_s=5.0, network=net, communication={
-        **sc.communication.model_dump(), "strategy": "self-triggered-lt", "coding": "change"})
+        **sc.communication.model_dump(), "strategy": "self-triggered-lt", "coding": "change"},
+        sensing={**sc.sensing.model_dump(), "noise_std_m": 0.05})
     f.write_text(sc.to_toml())
     ref = simulate(sc, tmp_path / "inproc")
     assert sum(ref.summary[str(i)]["requests_sent"] for i in range(1, 6)) > 0
@@ -410,6 +413,10 @@ def test_fleet_equals_inprocess_with_the_change_code_and_requests(tmp_path):
                     "change_full_sent", "change_desyncs_rx", "change_ignored_rx"):
             assert fleet[str(i)][key] == ref.summary[str(i)][key], (i, key)
     assert sum(fleet[str(i)]["change_desyncs_rx"] for i in range(1, 6)) > 0
+    # both ways of sensing were taken, and nothing was measured in vain
+    assert sum(fleet[str(i)]["sensed_in_step"] for i in range(1, 6)) > 0
+    assert sum(fleet[str(i)]["sense_queries"] for i in range(1, 6)) > 5  # beyond step 0: the rules of -lt
+    assert all(fleet[str(i)]["sensed_unused"] == 0 for i in range(1, 6))
     za, zb = np.load(out / "timeseries.npz"), np.load(tmp_path / "inproc" / "timeseries.npz")
     assert np.abs(za["positions"] - zb["positions"]).max() <= 1e-9
 

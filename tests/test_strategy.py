@@ -358,3 +358,39 @@ def test_change_code_resynchronises_by_request() -> None:
     assert asked.cfg.change_fallback_s == 3.0  # communication.lt_request_fallback_s
     assert asked.loss_seen_s == 1.0  # the request started the fallback (nothing else did: nobody was silent)
     assert bits[:2] == [(0.0, 10), (1.0, 10)]  # the first message; the answer to the request, a full pair
+
+
+@pytest.mark.parametrize("strategy", STRATEGY_NAMES)
+def test_sensing_announced_for_the_next_step_always_happens(strategy: str, monkeypatch) -> None:
+    """``senses_at`` is a promise: the fleet's plant measures in advance for a vessel that makes it, and a
+    measurement taken and not used would draw the noise generator out of the in-process order. Checked
+    step by step over a lossy paper run (the loss-tolerant rules fire), and the promise covers most sensing."""
+    from usvfleet.agents import vessel as V
+
+    counts = {"promised": 0, "kept": 0, "sensed": 0}
+    step = V.VesselAgent.step
+
+    def watched(self, t_s, u, v, r, psi, inbox, sense):
+        promised = getattr(self, "_promised", None)
+        calls = []
+
+        def counting_sense():
+            calls.append(t_s)
+            return sense()
+
+        res = step(self, t_s, u, v, r, psi, inbox, counting_sense)
+        if promised is not None and abs(promised - t_s) < 1e-12:
+            counts["promised"] += 1
+            counts["kept"] += bool(calls)
+        counts["sensed"] += bool(calls)
+        t_next = round(t_s / 0.01 + 1) * 0.01  # the paper's dt, as the plant computes the next step's time
+        self._promised = t_next if self.senses_at(t_next) else None
+        return res
+
+    monkeypatch.setattr(V.VesselAgent, "step", watched)
+    _paper(strategy, duration_s=8.0, loss=0.3)
+    assert counts["kept"] == counts["promised"]
+    # every sensing but the first (step 0) is known a step ahead, except under self-triggered-lt, whose
+    # silence and request rules come with the step
+    floor = 0.5 if strategy == "self-triggered-lt" else 0.99
+    assert counts["promised"] >= floor * (counts["sensed"] - 5)

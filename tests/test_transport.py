@@ -480,6 +480,53 @@ def test_pack_unpack_f64_bit_exact() -> None:
     assert issubclass(MalformedMessage, ValueError)
 
 
+def test_measurements_travel_in_the_tick_and_the_step_message_unchanged() -> None:
+    """A measurement taken in advance: the tick's section, relayed into step/<i> bit for bit; bad layouts refused."""
+    import numpy as np
+
+    from usvfleet.fleet.wire import (
+        SENSED_ENTRY,
+        WireError,
+        pack_sensed,
+        pack_step,
+        pack_tick,
+        tick_size,
+        unpack_step,
+        unpack_tick,
+    )
+
+    n = 3
+    base = pack_tick(7, 0.07, 1, (1.0, -2.0), *(np.arange(n) + j for j in range(6)))
+    m2 = struct.pack("<4d", 0.1, -0.2, 1e-300, float("-0.0"))
+    m3 = b""  # a vessel with nothing to measure still gets its (empty) measurement
+    tick = unpack_tick(base + pack_sensed({3: m3, 2: m2}), n)
+    assert tick.k == 7 and tick.sensed == {2: m2, 3: m3}
+    assert tick.xy[:, 0].tolist() == [0.0, 1.0, 2.0]
+    assert unpack_tick(base, n).sensed == {} and pack_sensed({}) == b""
+    deliveries = [(1, b"\x12\x34"), (0, b"\x05")]
+    *head, got, sensed = unpack_step(pack_step(7, 0.07, 1.0, 2.0, 3.0, 4.0, deliveries, tick.sensed[2]))
+    assert head == [7, 0.07, 1.0, 2.0, 3.0, 4.0] and got == deliveries and sensed == m2
+    assert unpack_step(pack_step(7, 0.07, 1.0, 2.0, 3.0, 4.0, deliveries, m3))[7] == b""
+    assert unpack_step(pack_step(7, 0.07, 1.0, 2.0, 3.0, 4.0, deliveries))[7] is None  # none attached
+    section = pack_sensed({2: m2})
+    bad_sections = (
+        section[:-1],  # truncated measurement
+        section + b"\0",  # trailing byte
+        pack_sensed({4: m2}),  # no such vessel
+        pack_sensed({2: m2}).replace(SENSED_ENTRY.pack(2, len(m2)), SENSED_ENTRY.pack(2, 0xFFFF)),
+        struct.pack("<H", 2) + SENSED_ENTRY.pack(2, 0) + SENSED_ENTRY.pack(2, 0),  # the same vessel twice
+        b"\1",  # not even a count
+    )
+    for bad in bad_sections:
+        with pytest.raises(WireError):
+            unpack_tick(base + bad, n)
+    with pytest.raises(WireError):
+        unpack_tick(base[: tick_size(n) - 1], n)
+    step = pack_step(7, 0.07, 1.0, 2.0, 3.0, 4.0, [], m2)
+    with pytest.raises(WireError):
+        unpack_step(step[:-1])  # the measurement runs beyond the end
+
+
 def test_frame_messages_split_into_their_ticks() -> None:
     """``truth/frame`` carries several ticks (``viz.frames_per_message``) or the stop tick; anything else is refused."""
     import numpy as np

@@ -201,6 +201,10 @@ DEFAULTS: dict[str, Any] = {
     # (worker_threads: 1), net: (worker_threads: 1))"
     "fleet.zenoh_runtime": "(app: (worker_threads: 1), acc: (handover: app), tx: (handover: app), "
                            "rx: (handover: app), net: (handover: app))",
+    # a vessel that will sense at its next step for certain (its strategy's senses_at) says so in its
+    # command; the plant takes the measurement as it publishes that step and it comes with the step message,
+    # instead of a query to the plant and the vessel's wait for the answer (False: every sensing a query)
+    "fleet.sense_in_step": True,
     # viewer / recording (the viz process and `simulate --viewer/--serve/--rrd`)
     # map frames every 0.2 s of simulation time (5 Hz): smooth enough to watch, cheap to log
     "viz.map_period_s": 0.2,

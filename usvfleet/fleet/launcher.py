@@ -934,6 +934,10 @@ def build_summary(sc: S.Scenario, out: Path, collector: Collector | None, status
         s["radio_silenced"] = f.get("radio_silenced")
         s["requests_sent"] = f.get("requests_sent")
         s["requests_received"] = f.get("requests_received")
+        # relative measurements: with the step message (announced in the previous command) and by query
+        s["sensed_in_step"] = f.get("sensed_in_step")
+        s["sense_queries"] = f.get("sense_queries")
+        s["sensed_unused"] = f.get("sensed_unused")  # taken for it and not used (paced: a step it skipped)
         s["tau_min_s"] = fp.vessel(i).tau_min_s
         for key in ("change_full_sent", "change_desyncs_rx", "change_ignored_rx"):  # change code only
             if key in f:

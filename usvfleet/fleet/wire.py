@@ -34,8 +34,20 @@ The plant owns truth and the clock (step k+1 starts when every command of
 step k is in); the link emulator is the only path of radio traffic and
 relays each vessel's on-board data unchanged, together with the radio
 deliveries of the step, so that a vessel gets one message per step and never
-a position. Sensing stays a query to the plant (``sense/<i>``, at trigger
-instants only).
+a position.
+
+Sensing costs no message of its own where the vessel knows it in advance. A
+vessel's command says whether it will sense at the next step for certain (its
+strategy's :meth:`~usvfleet.agents.strategy.Strategy.senses_at`: the
+self-triggered schemes at their scheduled crossing time, the periodic ones at
+their period, the event-triggered ones at every step); the plant then takes
+the vessel's relative measurement as it publishes that step's tick, from the
+same state a query would see, and the link emulator relays it unchanged in
+the vessel's step message. Any other sensing (a trigger brought forward by a
+neighbour's message, a request, a silent sender) is a query to the plant
+(``sense/<i>``), answered from the step's state as before. The measurement is
+never taken when the vessel will not use it: its noise draws stay in the
+in-process runtime's order (``fleet.sense_in_step`` off: every sensing a query).
 
 Wire formats (little endian, ``struct``), all on keys of :class:`usvfleet.fleet.transport.Keys`:
 
@@ -43,18 +55,24 @@ Wire formats (little endian, ``struct``), all on keys of :class:`usvfleet.fleet.
 key                format                       fields
 ================== ============================ ==========================================
 truth/tick         ``<QdI`` + f64 x (2 + 6N)    k, t, radio tx count of the vessels at step k-1,
-                                                leader x y, x y psi per vessel, u v r per vessel
+                   [+ measurements]             leader x y, x y psi per vessel, u v r per vessel;
+                                                then, if any vessel senses at step k in advance,
+                                                ``<H`` count and count times ``<HH`` vessel, length
+                                                + its measurement (the bytes of a sense/<i> reply)
 truth/frame        truth/tick x 1..F            the viewer's copies of the ticks of the steps where
                                                 ``t >= previous frame + viz.scalar_period_s``,
                                                 F = ``viz.frames_per_message`` per message
                                                 (fewer when the first has waited ``viz.batch_s``
-                                                of wall time, and in the last; the stop tick alone)
-step/<i>, i >= 1   ``<Qd4dH`` + deliveries      k, t, u, v, r, psi of vessel i, number of deliveries m;
-                                                then m times ``<HH`` sender, length + payload bytes,
-                                                in the step's delivery order
+                                                of wall time, and in the last; the stop tick alone;
+                                                never with measurements)
+step/<i>, i >= 1   ``<Qd4dHH`` + measurement    k, t, u, v, r, psi of vessel i, number of deliveries m,
+                   + deliveries                 length s of its measurement of step k (``0xFFFF``: none);
+                                                then the s bytes; then m times ``<HH`` sender, length +
+                                                payload bytes, in the step's delivery order
 step/0             ``<Qd``                      k, t (the leader's clock, at its broadcast steps)
-cmd/<i>, i >= 1    ``<QddI``                    k, u_r, r_r (otter model: tau_X N, tau_N N m), radio tx count
-                                                of vessel i at step k (at most N: the index and requests)
+cmd/<i>, i >= 1    ``<QddIB``                   k, u_r, r_r (otter model: tau_X N, tau_N N m), radio tx count
+                                                of vessel i at step k (at most N: the index and requests),
+                                                flags (bit 0: it senses at step k+1 for certain)
 sense/<i>          reply f64 x 2 (n_i + l_i)    body-frame neighbour offsets then the leader's (m)
 radio/tx/<i>       codec bytes                  the index pair (2 bytes), or a change-code message
                                                 (1 or 2 bytes: 1, 3 or 10 information bits, an end
@@ -98,10 +116,16 @@ import numpy as np
 STOP_STEP = (1 << 64) - 1
 
 TICK_HEAD = struct.Struct("<QdI")
-STEP_HEAD = struct.Struct("<Qd4dH")
+STEP_HEAD = struct.Struct("<Qd4dHH")
 LEADER_STEP = struct.Struct("<Qd")
 DELIVERY = struct.Struct("<HH")  # sender, payload length
-CMD = struct.Struct("<QddI")
+CMD = struct.Struct("<QddIB")
+#: bit of a command's flags: the vessel senses at the next step for certain (the plant measures for it in advance)
+CMD_SENSE_NEXT = 1
+#: a step message's measurement length meaning "no measurement attached"
+NO_MEASUREMENT = 0xFFFF
+SENSED_COUNT = struct.Struct("<H")  # measurements in a tick
+SENSED_ENTRY = struct.Struct("<HH")  # vessel, measurement length (bytes)
 STEP = struct.Struct("<Q")
 LEADER_TX = struct.Struct("<QQ")  # the leader's radio/tx/0 attachment: step of sending, its next broadcast step
 TRIGGER = struct.Struct("<Qdii")
@@ -122,6 +146,7 @@ class Tick:
     xy: np.ndarray  # (N, 2) true positions (m)
     psi: np.ndarray  # (N,) true headings (rad)
     onboard: np.ndarray  # (N, 3) u, v, r of every vessel
+    sensed: dict[int, bytes]  # vessel -> its relative measurement of this step (the vessels that asked for one)
 
 
 def pack_tick(k: int, t_s: float, tx_prev: int, leader_xy, x, y, psi, u, v, r) -> bytes:
@@ -133,6 +158,39 @@ def pack_tick(k: int, t_s: float, tx_prev: int, leader_xy, x, y, psi, u, v, r) -
     o = 2 + 3 * n
     body[o::3], body[o + 1 :: 3], body[o + 2 :: 3] = u, v, r
     return TICK_HEAD.pack(k, t_s, tx_prev) + body.astype("<f8").tobytes()
+
+
+def pack_sensed(sensed: dict[int, bytes]) -> bytes:
+    """The measurement section of a ``truth/tick`` (appended to :func:`pack_tick`'s bytes; empty if none)."""
+    if not sensed:
+        return b""
+    parts = [SENSED_COUNT.pack(len(sensed))]
+    for vid in sorted(sensed):
+        parts.append(SENSED_ENTRY.pack(vid, len(sensed[vid])))
+        parts.append(sensed[vid])
+    return b"".join(parts)
+
+
+def _unpack_sensed(payload: bytes, pos: int, n: int) -> dict[int, bytes]:
+    """The measurement section of a tick from ``pos`` on; raises :class:`WireError` if it is not one."""
+    if pos == len(payload):
+        return {}
+    try:
+        (count,) = SENSED_COUNT.unpack_from(payload, pos)
+        pos += SENSED_COUNT.size
+        sensed: dict[int, bytes] = {}
+        for _ in range(count):
+            vid, size = SENSED_ENTRY.unpack_from(payload, pos)
+            pos += SENSED_ENTRY.size
+            if not 1 <= vid <= n or vid in sensed or size == NO_MEASUREMENT or pos + size > len(payload):
+                raise WireError(f"measurement entry of vessel {vid} ({size} bytes) in a tick of {n} vessels")
+            sensed[vid] = payload[pos : pos + size]
+            pos += size
+    except struct.error as err:
+        raise WireError(str(err)) from None
+    if pos != len(payload):
+        raise WireError(f"{len(payload) - pos} trailing bytes in a tick")
+    return sensed
 
 
 def pack_stop_tick(t_s: float, tx_prev: int) -> bytes:
@@ -148,17 +206,22 @@ def tick_step(payload: bytes) -> int:
 
 
 def unpack_tick(payload: bytes, n: int) -> Tick:
-    """Parse a ``truth/tick`` of a fleet of ``n`` vessels; raises :class:`WireError` on any other size."""
-    if len(payload) != tick_size(n):
+    """Parse a ``truth/tick`` of a fleet of ``n`` vessels (a frame copy: without measurements); raises
+    :class:`WireError` on any other layout."""
+    size = tick_size(n)
+    if len(payload) < size:
         raise WireError(f"tick of {len(payload)} bytes for {n} vessels")
+    sensed = _unpack_sensed(payload, size, n)
     k, t, tx = TICK_HEAD.unpack_from(payload)
-    body = np.frombuffer(payload, dtype="<f8", offset=TICK_HEAD.size)
+    body = np.frombuffer(payload, dtype="<f8", offset=TICK_HEAD.size, count=2 + 6 * n)
     pose = body[2 : 2 + 3 * n].reshape(n, 3)
-    return Tick(k, t, tx, (float(body[0]), float(body[1])), pose[:, :2], pose[:, 2], body[2 + 3 * n :].reshape(n, 3))
+    return Tick(k, t, tx, (float(body[0]), float(body[1])), pose[:, :2], pose[:, 2], body[2 + 3 * n :].reshape(n, 3),
+                sensed)
 
 
 def tick_size(n: int) -> int:
-    """Bytes of one ``truth/tick`` of a fleet of ``n`` vessels (the stop tick is its header only)."""
+    """Bytes of one ``truth/tick`` of a fleet of ``n`` vessels without measurements (the stop tick is its
+    header only)."""
     return TICK_HEAD.size + 8 * (2 + 6 * n)
 
 
@@ -176,20 +239,32 @@ def split_frames(payload: bytes, n: int) -> list[bytes]:
 
 
 def pack_step(k: int, t_s: float, u: float, v: float, r: float, psi: float,
-              deliveries: list[tuple[int, bytes]]) -> bytes:
-    """Bytes of ``step/<i>``: on-board data and the step's deliveries ``[(sender, payload)]`` in order."""
-    parts = [STEP_HEAD.pack(k, t_s, u, v, r, psi, len(deliveries))]
+              deliveries: list[tuple[int, bytes]], sensed: bytes | None = None) -> bytes:
+    """Bytes of ``step/<i>``: on-board data, the vessel's relative measurement of the step if the plant
+    took one for it (``sensed``), and the step's deliveries ``[(sender, payload)]`` in order."""
+    if sensed is not None and len(sensed) >= NO_MEASUREMENT:
+        raise ValueError(f"a measurement of {len(sensed)} bytes does not fit a step message")
+    parts = [STEP_HEAD.pack(k, t_s, u, v, r, psi, len(deliveries), NO_MEASUREMENT if sensed is None else len(sensed))]
+    if sensed:
+        parts.append(sensed)
     for src, data in deliveries:
         parts.append(DELIVERY.pack(src, len(data)))
         parts.append(data)
     return b"".join(parts)
 
 
-def unpack_step(payload: bytes) -> tuple[int, float, float, float, float, float, list[tuple[int, bytes]]]:
-    """Parse ``step/<i>``: (k, t, u, v, r, psi, deliveries); raises :class:`WireError` if malformed."""
+def unpack_step(payload: bytes) -> tuple[int, float, float, float, float, float, list[tuple[int, bytes]], bytes | None]:
+    """Parse ``step/<i>``: (k, t, u, v, r, psi, deliveries, measurement bytes or None); raises
+    :class:`WireError` if malformed."""
     try:
-        k, t, u, v, r, psi, m = STEP_HEAD.unpack_from(payload)
+        k, t, u, v, r, psi, m, s = STEP_HEAD.unpack_from(payload)
         pos = STEP_HEAD.size
+        sensed = None
+        if s != NO_MEASUREMENT:
+            if pos + s > len(payload):
+                raise WireError("measurement beyond the end of the step message")
+            sensed = payload[pos : pos + s]
+            pos += s
         deliveries = []
         for _ in range(m):
             src, size = DELIVERY.unpack_from(payload, pos)
@@ -202,7 +277,7 @@ def unpack_step(payload: bytes) -> tuple[int, float, float, float, float, float,
         raise WireError(str(err)) from None
     if pos != len(payload):
         raise WireError(f"{len(payload) - pos} trailing bytes in a step message")
-    return k, t, u, v, r, psi, deliveries
+    return k, t, u, v, r, psi, deliveries, sensed
 
 
 def step_of(attachment: bytes | None) -> int | None:

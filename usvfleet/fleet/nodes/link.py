@@ -11,7 +11,8 @@ step made). For step k it
    that the fate of every message is the same as in the in-process runtime),
    with the true positions of step k-1 (the send time);
 2. applies the schedule and publishes to every vessel i one message
-   ``step/<i>``: its own on-board data of step k (relayed unchanged, never a
+   ``step/<i>``: its own on-board data of step k and, if the plant took one
+   for it, its relative measurement of step k (both relayed unchanged, never a
    position) and every radio message the model delivers to it at step k
    (payload unchanged or corrupted by the model); and, at the leader's
    broadcast steps only, ``step/0`` (the clock) to the leader, whose answer
@@ -308,9 +309,10 @@ class LinkProcess:
             self.leader_due, self.leader_woken = None, k
         # Python floats once per step, not numpy scalars one by one (a third of the fan-out's own time)
         onboard, psi = tick.onboard.tolist(), tick.psi.tolist()
+        sensed = tick.sensed  # relayed unchanged: the plant measured for the vessels that sense at step k
         for i in range(1, self.n + 1):
             u, v, r = onboard[i - 1]
-            self.pub_step[i].put(pack_step(k, t, u, v, r, psi[i - 1], inbox[i]))
+            self.pub_step[i].put(pack_step(k, t, u, v, r, psi[i - 1], inbox[i], sensed.get(i)))
         self.fp.trace.mark("out", k)
         self.next_k = k + 1
         if self.checkpoint.due():

@@ -4,8 +4,9 @@
 
 Per step k it publishes one message, ``truth/tick`` (truth and every vessel's
 on-board data, for the link emulator, which hands each vessel its own part,
-and for the viewer); it serves ``sense/<i>`` queries with body-frame relative
-measurements; it applies the commands ``cmd/<i>`` over ``[t_k, t_k + dt)``
+and for the viewer), with the body-frame relative measurements of the vessels
+whose commands said they sense at step k for certain; it serves ``sense/<i>``
+queries for any other sensing; it applies the commands ``cmd/<i>`` over ``[t_k, t_k + dt)``
 (the protocol is in :mod:`usvfleet.fleet.wire`).
 
 * lockstep: step k+1 starts only when every vessel's command for step k has
@@ -43,7 +44,7 @@ from usvfleet.config.faults import FaultSchedule
 from usvfleet.config.scenario import n_steps_of
 from usvfleet.fleet.node import FleetProcess, add_process_args, peak_rss_mb, run_main
 from usvfleet.fleet.transport import LivenessWatcher, wait_matching
-from usvfleet.fleet.wire import CMD, pack_stop_tick, pack_tick, sender_of
+from usvfleet.fleet.wire import CMD, CMD_SENSE_NEXT, pack_sensed, pack_stop_tick, pack_tick, sender_of
 from usvfleet.output.checkpoint import Periodic
 from usvfleet.output.record import ROWS_FILE, RunRecorder, write_summary
 
@@ -83,8 +84,11 @@ class PlantProcess:
         self.late_commands = 0
         self.cmd_delay_s: list[float] = []  # paced: arrival of each command after its step's start (s)
         self.tx_prev = 0  # vessels' radio transmissions of the previous step (informational in the tick)
-        self.pending: dict[int, dict[int, tuple[float, float, int]]] = {}  # early commands by step
+        self.pending: dict[int, dict[int, tuple[float, float, int, int]]] = {}  # early commands by step
         self.latest_step = np.full(self.n, -1, dtype=np.int64)  # paced: step of each vessel's newest command
+        # the step at which each vessel senses for certain, as its newest command said (-1: none): its
+        # measurement goes out with that step's tick instead of being queried
+        self.sense_step = np.full(self.n, -1, dtype=np.int64)
         self.status = "running"
         self.faults = FaultSchedule(sc.faults, sc.dt_s)  # vessels that send no command at a step
         self.checkpoint = Periodic()
@@ -121,18 +125,29 @@ class PlantProcess:
     def _serve_sense(self, query: zenoh.Query, vid: int) -> None:
         with self.lock:
             self.fp.other_deliveries += 1
-            m = self.plant.sense(vid)
+            raw = self._measurement(vid)
+        query.reply(self.fp.keys.sense(vid), raw)
+
+    def _measurement(self, vid: int) -> bytes:
+        """Vessel ``vid``'s relative measurement now (the caller holds the lock): neighbour offsets, then the
+        leader's, as f64."""
+        m = self.plant.sense(vid)
         vals = [c for xy in m.neighbours for c in xy]
         if m.leader is not None:
             vals.extend(m.leader)
-        query.reply(self.fp.keys.sense(vid), struct.pack(f"<{len(vals)}d", *vals))
+        return struct.pack(f"<{len(vals)}d", *vals)
 
     # ------------------------------------------------------------ publishing
     def _publish_step(self, k: int, t: float, tx_prev: int) -> None:
         p = self.plant
         tick = pack_tick(k, t, tx_prev, p.leader_position(), p.x, p.y, p.psi, p.u, p.v, p.r)
+        sensing = np.flatnonzero(self.sense_step == k)
+        sensed = {}
+        if len(sensing):
+            with self.lock:  # the state of step k, which a query during the step would see
+                sensed = {int(i) + 1: self._measurement(int(i) + 1) for i in sensing if self.faults.acts(int(i) + 1, k)}
         self.fp.trace.mark("tick", k)
-        self.pub_tick.put(tick)
+        self.pub_tick.put(tick + pack_sensed(sensed) if sensed else tick)
         # same rule as the logger's own decimation (viz.logger.FleetLogger.state_due), so the
         # recording of a fleet run holds the frames an in-process run would log
         if t >= self.next_frame_t - 1e-9:
@@ -235,8 +250,8 @@ class PlantProcess:
             self._progress(k, t, wall0, last)
         return True
 
-    def _next_cmd(self) -> tuple[int, int, float, float, int] | None:
-        """Lockstep: the next command from the inbox (k, sender, u_r, r_r, tx count), or None on noise.
+    def _next_cmd(self) -> tuple[int, int, float, float, int, int] | None:
+        """Lockstep: the next command from the inbox (k, sender, u_r, r_r, tx count, flags), or None on noise.
 
         Waits until a sample or a signal arrives.
         """
@@ -245,10 +260,11 @@ class PlantProcess:
             return None
         return self._parse_cmd(key, payload)
 
-    def _parse_cmd(self, key: str, payload: bytes) -> tuple[int, int, float, float, int] | None:
-        """(k, sender, u_r, r_r, tx count) of a command; None (counted as malformed) if it cannot be applied."""
+    def _parse_cmd(self, key: str, payload: bytes) -> tuple[int, int, float, float, int, int] | None:
+        """(k, sender, u_r, r_r, tx count, flags) of a command; None (counted as malformed) if it cannot be
+        applied."""
         try:
-            k, u, r, ntx = CMD.unpack(payload)
+            k, u, r, ntx, flags = CMD.unpack(payload)
         except struct.error:
             self.fp.counters.malformed += 1
             return None
@@ -256,10 +272,11 @@ class PlantProcess:
         # a command the plant cannot apply (non-finite values; more radio transmissions in a step than a
         # vessel can make -- its index and one request per other vessel -- which the link emulator would
         # wait for in vain) is counted and dropped like garbage
-        if vid is None or not 1 <= vid <= self.n or not (math.isfinite(u) and math.isfinite(r)) or ntx > self.n:
+        if (vid is None or not 1 <= vid <= self.n or not (math.isfinite(u) and math.isfinite(r)) or ntx > self.n
+                or flags & ~CMD_SENSE_NEXT):
             self.fp.counters.malformed += 1
             return None
-        return k, vid, u, r, ntx
+        return k, vid, u, r, ntx, flags
 
     def _collect_lockstep(self, k: int, cmds: np.ndarray, wall0: float) -> bool:
         """Wait until the command of step ``k`` of every vessel that acts at it has arrived.
@@ -275,13 +292,16 @@ class PlantProcess:
             c = self._next_cmd()
             if c is None:
                 continue
-            ks, vid, u, r, ntx = c
+            ks, vid, u, r, ntx, flags = c
             self.fp.trace.mark("cmd", ks)
-            (got if ks == k else self.pending.setdefault(ks, {}))[vid] = (u, r, ntx)
+            (got if ks == k else self.pending.setdefault(ks, {}))[vid] = (u, r, ntx, flags)
         self.tx_prev = 0
-        for vid, (u, r, ntx) in got.items():
+        self.sense_step[:] = -1
+        for vid, (u, r, ntx, flags) in got.items():
             cmds[vid - 1, 0], cmds[vid - 1, 1] = u, r
             self.tx_prev += ntx
+            if flags & CMD_SENSE_NEXT:
+                self.sense_step[vid - 1] = k + 1
         self._apply_losses(k, cmds)
         return True
 
@@ -300,13 +320,14 @@ class PlantProcess:
         c = self._parse_cmd(key, payload)
         if c is None:  # garbage
             return
-        ks, vid, u, r, _ = c
+        ks, vid, u, r, _, flags = c
         self.fp.trace.mark("cmd", ks)
         # the paced deadline of step ks is dt / speed of wall time after its start
         self.cmd_delay_s.append(now - (self.wall0 + ks * self.dt / self.fp.speed))
         if ks >= self.latest_step[vid - 1]:
             self.latest_step[vid - 1] = ks
             self.paced_cmds[vid - 1] = u, r
+            self.sense_step[vid - 1] = ks + 1 if flags & CMD_SENSE_NEXT else -1
 
     def _drain_paced(self) -> None:
         """Take every command in the inbox now (a signal sets the stop flag and is skipped)."""

@@ -5,8 +5,10 @@
 
 A vessel process runs one :class:`agents.vessel.VesselAgent`. It subscribes to
 **only** its own step message ``step/<i>`` (its on-board data and the radio
-deliveries addressed to it, from the link emulator) and queries ``sense/<i>``
-at its trigger instants: it never sees an absolute position (GPS-denied by
+deliveries addressed to it, from the link emulator, and its relative
+measurement of the step when its previous command said it senses then for
+certain) and queries ``sense/<i>`` for any other sensing (a trigger brought
+forward by a neighbour's message, a request): it never sees an absolute position (GPS-denied by
 construction; the declared keys are published in its final statistics so that
 tests can check them). Its only radio output is the codec's payload on
 ``radio/tx/<i>`` (the bit-packed index pair, or a change-code message of 1, 3 or
@@ -32,7 +34,17 @@ from usvfleet.config.faults import FaultSchedule
 from usvfleet.config.scenario import n_steps_of
 from usvfleet.errors import RunError
 from usvfleet.fleet.node import FleetProcess, add_process_args, run_main
-from usvfleet.fleet.wire import CMD, LEADER_STEP, LEADER_TX, STEP, STOP_STEP, TRIGGER, WireError, unpack_step
+from usvfleet.fleet.wire import (
+    CMD,
+    CMD_SENSE_NEXT,
+    LEADER_STEP,
+    LEADER_TX,
+    STEP,
+    STOP_STEP,
+    TRIGGER,
+    WireError,
+    unpack_step,
+)
 from usvfleet.plant.sensors import RelativeMeasurement
 
 
@@ -92,24 +104,43 @@ def run_vessel(fp: FleetProcess, vid: int) -> int:
     n_nb = len(vp.neighbours)
     sense_key = keys.sense(vid)
     sense_timeout_s = D.get("fleet.step_timeout_s")
-    sense_count = 0
+    n_values = 2 * (n_nb + (1 if vp.sees_leader else 0))
+    # sensing at the next step for certain is announced in the command; the plant's measurement then comes
+    # with the step message (``attached``) instead of a query and its wait
+    in_step = bool(D.get("fleet.sense_in_step"))
+    dt = sc.dt_s
+    attached: bytes | None = None
+    sense_count = 0  # queries
+    sensed_in_step = 0  # measurements that came with the step message
+    sensed_unused = 0  # ... and were not used (a strategy's senses_at was wrong; paced: a step skipped)
+
+    def measurement_of(raw: bytes) -> RelativeMeasurement | None:
+        if len(raw) != 8 * n_values:
+            return None
+        vals = struct.unpack(f"<{n_values}d", raw)
+        nb = tuple((vals[2 * k], vals[2 * k + 1]) for k in range(n_nb))
+        ld = (vals[2 * n_nb], vals[2 * n_nb + 1]) if vp.sees_leader else None
+        return RelativeMeasurement(nb, ld)
 
     def sense() -> RelativeMeasurement:
-        nonlocal sense_count
+        nonlocal sense_count, sensed_in_step, attached
+        if attached is not None:
+            raw, attached = attached, None
+            m = measurement_of(raw)
+            if m is not None:
+                sensed_in_step += 1
+                return m
+            fp.counters.malformed += 1  # not this vessel's measurement: ask instead
         sense_count += 1
         for reply in fp.data.get(sense_key, timeout=sense_timeout_s):
             fp.other_deliveries += 1
             if reply.ok is None:
                 continue
-            raw = reply.ok.payload.to_bytes()
-            want = 2 * (n_nb + (1 if vp.sees_leader else 0))
-            if len(raw) != 8 * want:
+            m = measurement_of(reply.ok.payload.to_bytes())
+            if m is None:
                 fp.counters.malformed += 1
                 continue
-            vals = struct.unpack(f"<{want}d", raw)
-            nb = tuple((vals[2 * k], vals[2 * k + 1]) for k in range(n_nb))
-            ld = (vals[2 * n_nb], vals[2 * n_nb + 1]) if vp.sees_leader else None
-            return RelativeMeasurement(nb, ld)
+            return m
         raise SenseError(f"vessel-{vid}: no sensing reply from the plant")
 
     last_t = None
@@ -124,7 +155,7 @@ def run_vessel(fp: FleetProcess, vid: int) -> int:
         if kind != "step":
             continue
         try:
-            k, t, u, v, r, psi, inbox = unpack_step(payload)
+            k, t, u, v, r, psi, inbox, attached = unpack_step(payload)
         except WireError:
             fp.counters.malformed += 1
             continue
@@ -149,12 +180,16 @@ def run_vessel(fp: FleetProcess, vid: int) -> int:
                     break
                 inbox = inbox + newer[6]
                 k, t, u, v, r, psi = newer[:6]
+                sensed_unused += attached is not None  # the older step's measurement: that step is skipped
+                attached = newer[7]
         fp.trace.mark("rx", k)
         rx_received += len(inbox)
         if faults.killed(vid, k):  # a scheduled process death: no clean-up, no final statistics
             print(f"vessel-{vid}: scheduled kill at step {k} (t = {t:g} s)", flush=True)
             os.kill(os.getpid(), signal.SIGKILL)
         if faults.is_frozen(vid, k):  # a stalled computer: this step's inputs are lost
+            sensed_unused += attached is not None
+            attached = None
             continue
         try:
             res = agent.step(t, u, v, r, psi, inbox, sense)
@@ -180,8 +215,13 @@ def run_vessel(fp: FleetProcess, vid: int) -> int:
         if res.triggered:
             ix, iy = res.index if res.index is not None else (0, 0)
             pub_trig.put(TRIGGER.pack(k, t, ix, iy))
+        if attached is not None:
+            sensed_unused += 1
+            attached = None
         cmd_a, cmd_b = res.plant_command  # (u_r, r_r), or the autopilot's (tau_X, tau_N) on the otter model
-        pub_cmd.put(CMD.pack(k, cmd_a, cmd_b, ntx))
+        # the next step's time as its step message will carry it (the plant's k * dt)
+        flags = CMD_SENSE_NEXT if in_step and agent.senses_at((k + 1) * dt) else 0
+        pub_cmd.put(CMD.pack(k, cmd_a, cmd_b, ntx, flags))
         fp.trace.mark("cmd", k)
         last_t = t
     fp.mark_clock("stop")
@@ -189,7 +229,8 @@ def run_vessel(fp: FleetProcess, vid: int) -> int:
         "name": fp.name, "vessel": vid, "messages_sent": agent.messages_sent, "bits_sent": agent.bits_sent,
         "malformed_rx": agent.malformed + fp.counters.malformed, "unknown_sender_rx": agent.unknown_sender, "rx_received": rx_received,
         "requests_sent": agent.requests_sent, "requests_received": agent.requests_received,
-        "trigger_times_s": agent.trigger_times_s, "sense_queries": sense_count, "last_step_t_s": last_t,
+        "trigger_times_s": agent.trigger_times_s, "sense_queries": sense_count, "sensed_in_step": sensed_in_step,
+        "sensed_unused": sensed_unused, "last_step_t_s": last_t,
         "radio_silenced": radio_silenced, "declared_keys": fp.declared_keys, **agent.change_stats(),
     })
     return 0
