@@ -88,6 +88,9 @@ def test_fleet_equals_inprocess(lockstep_runs, tmp_path):
         assert fleet[str(i)]["triggers"] > 5
         assert fleet[str(i)]["messages_sent"] == ref.summary[str(i)]["messages_sent"]
         assert fleet[str(i)]["bits_sent"] == 10 * fleet[str(i)]["messages_sent"]
+        # the paper's scheme knows every sensing a step ahead (step 0 included): no query, none in vain
+        assert fleet[str(i)]["sensed_in_step"] == fleet[str(i)]["triggers"] and fleet[str(i)]["sense_queries"] == 0
+        assert fleet[str(i)]["sensed_unused"] == 0
     assert fleet["network"]["total"]["sent"] == ref.summary["network"]["total"]["sent"]
     assert fleet["network"]["total"]["delivered"] == fleet["network"]["total"]["sent"]  # ideal links
     assert fleet["transport"]["tx_late"] == 0 and fleet["transport"]["tx_malformed"] == 0
@@ -415,7 +418,7 @@ def test_fleet_equals_inprocess_with_the_change_code_and_requests(tmp_path):
     assert sum(fleet[str(i)]["change_desyncs_rx"] for i in range(1, 6)) > 0
     # both ways of sensing were taken, and nothing was measured in vain
     assert sum(fleet[str(i)]["sensed_in_step"] for i in range(1, 6)) > 0
-    assert sum(fleet[str(i)]["sense_queries"] for i in range(1, 6)) > 5  # beyond step 0: the rules of -lt
+    assert sum(fleet[str(i)]["sense_queries"] for i in range(1, 6)) > 0  # the rules of -lt, unforeseen
     assert all(fleet[str(i)]["sensed_unused"] == 0 for i in range(1, 6))
     za, zb = np.load(out / "timeseries.npz"), np.load(tmp_path / "inproc" / "timeseries.npz")
     assert np.abs(za["positions"] - zb["positions"]).max() <= 1e-9

@@ -42,7 +42,8 @@ strategy's :meth:`~usvfleet.agents.strategy.Strategy.senses_at`: the
 self-triggered schemes at their scheduled crossing time, the periodic ones at
 their period, the event-triggered ones at every step); the plant then takes
 the vessel's relative measurement as it publishes that step's tick, from the
-same state a query would see, and the link emulator relays it unchanged in
+same state a query would see (for step 0, which no command precedes, it asks a
+fresh copy of the vessel's agent built from the same scenario), and the link emulator relays it unchanged in
 the vessel's step message. Any other sensing (a trigger brought forward by a
 neighbour's message, a request, a silent sender) is a query to the plant
 (``sense/<i>``), answered from the step's state as before. The measurement is

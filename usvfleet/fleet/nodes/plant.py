@@ -39,7 +39,7 @@ import numpy as np
 import zenoh
 
 from usvfleet.config import defaults as D
-from usvfleet.config.builder import build_plant, edge_names
+from usvfleet.config.builder import build_agent, build_plant, edge_names
 from usvfleet.config.faults import FaultSchedule
 from usvfleet.config.scenario import n_steps_of
 from usvfleet.fleet.node import FleetProcess, add_process_args, peak_rss_mb, run_main
@@ -89,6 +89,11 @@ class PlantProcess:
         # the step at which each vessel senses for certain, as its newest command said (-1: none): its
         # measurement goes out with that step's tick instead of being queried
         self.sense_step = np.full(self.n, -1, dtype=np.int64)
+        if D.get("fleet.sense_in_step"):  # step 0 has no command before it: ask a fresh copy of each agent
+            # (the vessel builds its own from the same scenario: the same answer)
+            for vid in range(1, self.n + 1):
+                if build_agent(sc, vid, params).senses_at(0.0):
+                    self.sense_step[vid - 1] = 0
         self.status = "running"
         self.faults = FaultSchedule(sc.faults, sc.dt_s)  # vessels that send no command at a step
         self.checkpoint = Periodic()

@@ -212,9 +212,6 @@ def run_vessel(fp: FleetProcess, vid: int) -> int:
             for message in outgoing:
                 pub_tx.put(message, attachment=STEP.pack(k))
             ntx = len(outgoing)
-        if res.triggered:
-            ix, iy = res.index if res.index is not None else (0, 0)
-            pub_trig.put(TRIGGER.pack(k, t, ix, iy))
         if attached is not None:
             sensed_unused += 1
             attached = None
@@ -223,6 +220,9 @@ def run_vessel(fp: FleetProcess, vid: int) -> int:
         flags = CMD_SENSE_NEXT if in_step and agent.senses_at((k + 1) * dt) else 0
         pub_cmd.put(CMD.pack(k, cmd_a, cmd_b, ntx, flags))
         fp.trace.mark("cmd", k)
+        if res.triggered:  # for the launcher and the viewer: after the command, which the clock waits for
+            ix, iy = res.index if res.index is not None else (0, 0)
+            pub_trig.put(TRIGGER.pack(k, t, ix, iy))
         last_t = t
     fp.mark_clock("stop")
     fp.publish_final({
