@@ -57,7 +57,7 @@ from usvfleet.config import defaults as D  # noqa: E402
 from usvfleet.config import scenario as S  # noqa: E402
 from usvfleet.config.formations import generate  # noqa: E402
 from usvfleet.fleet.launcher import launch  # noqa: E402
-from usvfleet.fleet.trace import STAGES, chain_latency  # noqa: E402
+from usvfleet.fleet.trace import STAGES, chain_latency, vessel_step_latency  # noqa: E402
 from usvfleet.inproc import simulate  # noqa: E402
 from usvfleet.output.inproc_viz import InprocViz  # noqa: E402
 from usvfleet.output.runviz import RunViz  # noqa: E402
@@ -83,6 +83,7 @@ def fleet(sc: S.Scenario, viz: bool, clock: str = "lockstep", speed: float = 1.0
                 raise SystemExit(f"fleet run failed: {res['error'][-1500:]}")
             if trace:
                 s["chain"] = chain_latency(Path(d) / "run", S.resolve(sc).n)
+                s["vessel_step"] = vessel_step_latency(Path(d) / "run")
     finally:
         D.reset_defaults()
     return s
@@ -200,6 +201,10 @@ def main(argv: list[str] | None = None) -> int:
                 if label in chain:
                     c = chain[label]
                     print(f"      {label:<34} {c['p50']:6.2f} / {c['p90']:6.2f} / {c['p99']:6.2f}")
+            # a sensing query holds a vessel's step for a round trip to the plant (fleet.sense_in_step avoids most)
+            steps = ", ".join(f"{label} {c['p50']:.2f} / {c['p90']:.2f} ms ({c['count']} steps)"
+                              for label, c in s["vessel_step"].items())
+            print(f"    a vessel's own step (step message in to command out), median / p90: {steps}")
             if args.baseline:
                 paired_baseline(sc, json.loads(args.baseline), args.baseline_pairs)
     return 0

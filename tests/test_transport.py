@@ -236,7 +236,7 @@ with open_session(client_config(endpoint)) as session:
     session.declare_subscriber(keys.radio_tx_all, on_sample)
     token = session.liveliness().declare_token(keys.alive("sub"))
     print("READY", flush=True)
-    ok = done.wait(30.0)
+    ok = done.wait(15.0)  # reports what it got before the test's own bound (18 s) ends it
 print("received", len(got), "malformed", len(bad), flush=True)
 seqs = [s for _, s, _ in got]
 assert ok and seqs == list(range(n)), seqs[:20]
@@ -247,7 +247,7 @@ print("ORDER OK", flush=True)
 
 PUBLISHER = """
 import sys
-from usvfleet.fleet.transport import Keys, LivenessWatcher, client_config, open_session, pack_f64, publisher
+from usvfleet.fleet.transport import Keys, LivenessWatcher, client_config, open_session, pack_f64, publisher, wait_matching
 
 endpoint, run_id, n = sys.argv[1], sys.argv[2], int(sys.argv[3])
 keys = Keys(run_id)
@@ -256,6 +256,8 @@ with open_session(client_config(endpoint)) as session:
         missing = watcher.wait_for({"sub"}, timeout_s=15.0)
         assert not missing, missing
     pubs = [publisher(session, keys.radio_tx(2)), publisher(session, keys.radio_tx(3))]
+    # the subscriber's token says it is up; its subscription reaching this session is another message
+    assert wait_matching(pubs, 15.0)
     session.put(keys.radio_tx(9), b"bad")  # malformed: must be counted, not crash
     for seq in range(n):
         pubs[seq % 2].put(pack_f64(float(seq), seq * 0.5))

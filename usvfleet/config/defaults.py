@@ -203,7 +203,13 @@ DEFAULTS: dict[str, Any] = {
                            "rx: (handover: app), net: (handover: app))",
     # a vessel that will sense at its next step for certain (its strategy's senses_at) says so in its
     # command; the plant takes the measurement as it publishes that step and it comes with the step message,
-    # instead of a query to the plant and the vessel's wait for the answer (False: every sensing a query)
+    # instead of a query to the plant and the vessel's wait for the answer (False: every sensing a query).
+    # A query holds a paced vessel's step for 4.8 ms (median; 0.08 ms without one: bench/bench_limit.py
+    # --pairs 0 --paced --paced-cases 20:0.01 with USVFLEET_DEFAULTS='{"fleet.sense_in_step": false}')
+    # and caused most late steps:
+    # paced late steps, medians of three AB-BA pairs, 0.4 against 0.9 % at 20 vessels / dt 10 ms and 1.3
+    # against 7.6 % at 50 vessels / dt 20 ms (bench/bench_limit.py --pairs 0 --paced --paced-cases
+    # 20:0.01,50:0.02 --paced-duration 15 --baseline '{"fleet.sense_in_step": false}' --baseline-pairs 3)
     "fleet.sense_in_step": True,
     # viewer / recording (the viz process and `simulate --viewer/--serve/--rrd`)
     # map frames every 0.2 s of simulation time (5 Hz): smooth enough to watch, cheap to log

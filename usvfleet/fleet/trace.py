@@ -12,12 +12,14 @@ plant      ``tick``: just before it publishes the tick of step k;
 link       ``rx``: the tick of step k is in; ``out``: every step message
            of step k is published (the fan-out)
 vessel-i   ``rx``: its step message of step k is in its main thread;
+           ``query``: it asked the plant for its measurement (``sense/<i>``);
            ``cmd``: its command of step k is published
 ========== ================================================================
 
 :func:`chain_latency` reads them back as delays after each step's tick: it
 shows where a paced step's time goes (``bench/bench_limit.py --paced`` prints
-it). Off by default: a run pays one test of a bool per mark.
+it); :func:`vessel_step_latency` how long a vessel's own step takes, with and
+without a sensing query. Off by default: a run pays one test of a bool per mark.
 """
 
 from __future__ import annotations
@@ -105,4 +107,25 @@ def chain_latency(run_dir: Path, n_vessels: int) -> dict[str, dict[str, float]]:
     return figures
 
 
-__all__ = ["STAGES", "StepTrace", "chain_latency"]
+def vessel_step_latency(run_dir: Path) -> dict[str, dict[str, float]]:
+    """How long a vessel's step takes (ms, its step message in to its command out), over every vessel's steps:
+    median, 90th percentile and count, for the steps ``"with a query"`` (it asked the plant for its
+    measurement and waited for the answer) and ``"without"`` (none needed, or it came with the step message).
+    """
+    out: dict[str, list[float]] = {"with a query": [], "without": []}
+    for path in sorted((Path(run_dir) / "logs").glob("trace-vessel-*.json")):  # each vessel's own marks
+        own = json.loads(path.read_text())
+        rx = {int(k): t for k, t in own.get("rx", [])}
+        queried = {int(k) for k, _ in own.get("query", [])}
+        for k, t in own.get("cmd", []):
+            if int(k) in rx:
+                out["with a query" if int(k) in queried else "without"].append(1e3 * (t - rx[int(k)]))
+    figures: dict[str, dict[str, float]] = {}
+    for label, values in out.items():
+        if values:
+            p50, p90 = np.percentile(values, [50, 90])
+            figures[label] = {"p50": round(float(p50), 3), "p90": round(float(p90), 3), "count": len(values)}
+    return figures
+
+
+__all__ = ["STAGES", "StepTrace", "chain_latency", "vessel_step_latency"]

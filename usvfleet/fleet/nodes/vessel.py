@@ -122,6 +122,8 @@ def run_vessel(fp: FleetProcess, vid: int) -> int:
         ld = (vals[2 * n_nb], vals[2 * n_nb + 1]) if vp.sees_leader else None
         return RelativeMeasurement(nb, ld)
 
+    step_k = 0  # the step being computed (for the trace)
+
     def sense() -> RelativeMeasurement:
         nonlocal sense_count, sensed_in_step, attached
         if attached is not None:
@@ -132,6 +134,7 @@ def run_vessel(fp: FleetProcess, vid: int) -> int:
                 return m
             fp.counters.malformed += 1  # not this vessel's measurement: ask instead
         sense_count += 1
+        fp.trace.mark("query", step_k)
         for reply in fp.data.get(sense_key, timeout=sense_timeout_s):
             fp.other_deliveries += 1
             if reply.ok is None:
@@ -183,6 +186,7 @@ def run_vessel(fp: FleetProcess, vid: int) -> int:
                 sensed_unused += attached is not None  # the older step's measurement: that step is skipped
                 attached = newer[7]
         fp.trace.mark("rx", k)
+        step_k = k
         rx_received += len(inbox)
         if faults.killed(vid, k):  # a scheduled process death: no clean-up, no final statistics
             print(f"vessel-{vid}: scheduled kill at step {k} (t = {t:g} s)", flush=True)
