@@ -254,7 +254,8 @@ def test_direct_data_path_listeners_enforce_each_rule(tmp_path):
 
 def _fuzz_keys(k: Keys) -> list[str]:
     """Every key of a run that carries data (radio, commands, clock, on-board, truth, statistics)."""
-    out = [k.truth("tick"), k.stats("progress"), k.stats("link"), k.stats("clock"), k.events, k.control_net,
+    out = [k.truth("tick"), k.stats("progress"), k.stats("link"), k.stats("link/total"), k.stats("clock"), k.events,
+           k.control_net,
            k.radio_tx(0), k.cmd(0), k.step(0)]
     for i in range(1, N + 1):
         out += [k.radio_tx(i), k.cmd(i), k.step(i), k.sense(i), k.stats(f"trigger/{i}"), k.stats(f"final/vessel-{i}")]

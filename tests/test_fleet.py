@@ -260,6 +260,23 @@ def test_malformed_radio_payload_is_counted_and_dropped(tmp_path, data_path):
     assert summary["status"] == "completed"
 
 
+def test_progress_line_ends_with_the_runs_radio_totals(tmp_path):
+    """Without --quiet the launcher prints progress from the link emulator's totals (stats/link/total, every
+    0.5 s of wall time); its last line carries the run's own totals, not the last progress message's."""
+    out = tmp_path / "progress"
+    argv = [sys.executable, "-m", "usvfleet.cli", "run", "--scenario", "paper", "--duration", "8", "--out", str(out),
+            "--no-figures"]
+    proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, start_new_session=True,
+                            env={**os.environ, "CI": "true"})
+    code, _, err = finish(proc)
+    assert code == 0, err[-3000:]
+    assert_no_leftovers(proc.pid)
+    total = json.loads((out / "summary.json").read_text())["network"]["total"]
+    lines = [line for line in err.replace("\r", "\n").splitlines() if "radio sent" in line]
+    assert lines and lines[-1].startswith("t=   8.00/8 s")
+    assert f"radio sent {total['sent']} ({total['bits_offered']} bit)" in lines[-1] and total["sent"] > 0
+
+
 def test_paced_mode_reports_realtime_factor(tmp_path, monkeypatch):
     out = tmp_path / "paced"
     monkeypatch.setenv("USVFLEET_DEFAULTS", json.dumps({"fleet.trace_steps": True}))

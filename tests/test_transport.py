@@ -574,6 +574,21 @@ def test_link_statistics_of_another_shape_are_refused_whole() -> None:
             unpack_link_stats(payload)
 
 
+def test_link_totals_of_another_shape_are_refused_whole() -> None:
+    """``stats/link/total`` (the launcher's progress line): the totals alone, checked like those of stats/link."""
+    from usvfleet.fleet.wire import WireError, unpack_link_total
+
+    total = {"sent": 4, "delivered": 3, "dropped": {"loss": 1}, "queue_max": 1, "latency_p99_s": None}
+    assert unpack_link_total(json.dumps({"t_s": 2, "total": total}).encode()) == (2.0, total)
+    bad = [b"not json", b"[]", b"{}", b'{"t_s": 1}', b'{"t_s": NaN, "total": {}}', b'{"t_s": "1", "total": {}}',
+           b'{"t_s": 1, "total": []}', b'{"t_s": 1, "total": {"sent": "3"}}', b'{"t_s": 1, "total": {"sent": Infinity}}',
+           b'{"t_s": 1, "total": {"dropped": {"loss": true}}}', b'{"t_s": 1, "total": {}, "links": {}}',
+           b"[" * 100_000 + b"]" * 100_000]
+    for payload in bad:
+        with pytest.raises(WireError):
+            unpack_link_total(payload)
+
+
 def test_publisher_block_reliable_by_default(fleet_router: str) -> None:
     keys = Keys("pub")
     with open_session(client_config(fleet_router)) as session:

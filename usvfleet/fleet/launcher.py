@@ -50,7 +50,7 @@ from usvfleet.fleet.transport import (
     open_session,
     validate_endpoint,
 )
-from usvfleet.fleet.wire import TRIGGER, sender_of, unpack_link_stats
+from usvfleet.fleet.wire import TRIGGER, sender_of, unpack_link_total
 from usvfleet.output.record import ROWS_FILE, RunRecorder, process_figures, write_summary
 from usvfleet.output.rundir import RunDirError, prepare_run_dir
 
@@ -141,7 +141,7 @@ class Collector:
         self._subs = [
             session.declare_subscriber(keys.stats("final/*"), self._on_final),
             session.declare_subscriber(keys.stats("progress"), self._on_json("progress")),
-            session.declare_subscriber(keys.stats("link"), self._on_json("link")),
+            session.declare_subscriber(keys.stats("link/total"), self._on_json("link")),
             session.declare_subscriber(keys.stats("trigger/*"), self._on_trigger),
             session.declare_subscriber(keys.stats("clock"), self._on_clock),
         ]
@@ -205,9 +205,9 @@ class Collector:
                     data["late_steps"] = int(data.get("late_steps", 0))
                     if not math.isfinite(data["t_s"]):
                         raise ValueError("t_s not finite")
-                else:  # the viz process's check of the same message: both drop the same ones
-                    t_s, counters, states = unpack_link_stats(sample.payload.to_bytes())
-                    data = {"t_s": t_s, "counters": counters, "link_state": states}
+                else:  # the link emulator's totals (its full statistics are the viewer's)
+                    t_s, total = unpack_link_total(sample.payload.to_bytes())
+                    data = {"t_s": t_s, "total": total}
             except (ValueError, TypeError, AttributeError, OverflowError, RecursionError):
                 with self.lock:
                     self.malformed += 1
@@ -627,8 +627,6 @@ def launch(sc: S.Scenario, out: Path, *, clock: str = "lockstep", speed: float =
                 status, error = _watch(group, lambda: group.returncodes().get("plant") == 0, bar.tick, lost,
                                        describe_lost=describe_lost, dropped=dropped,
                                        optional=OPTIONAL_PROCESSES | expected_losses, explain=explain)
-            if status == "completed":
-                bar.final()
             if status != "completed":  # tell the viewer before everything stops
                 with collector.lock:
                     t_now = float(collector.progress.get("t_s", 0.0))
@@ -639,6 +637,8 @@ def launch(sc: S.Scenario, out: Path, *, clock: str = "lockstep", speed: float =
             # the other processes finish by themselves after the plant's stop marker
             expected = ({"link", "leader"} | {f"vessel-{i}" for i in range(1, fp.n + 1)}) - expected_losses
             _wait_finals(collector, expected, 5.0 if status == "completed" else 0.0)
+            if status == "completed":
+                bar.final()  # with the link emulator's final totals
             if status != "completed":
                 group.shutdown()
                 _wait_finals(collector, expected, 1.0)
@@ -843,9 +843,11 @@ def _print_progress(collector: Collector, n_steps: int, dt: float, wall0: float,
     with collector.lock:
         prog = dict(collector.progress)
         link = dict(collector.link)
+        if final and "link" in collector.finals:  # the totals of the whole run, not the last progress message's
+            link = {"total": collector.finals["link"].get("network", {}).get("total") or link.get("total")}
     t = n_steps * dt if final else prog.get("t_s", 0.0)
     wall = time.perf_counter() - wall0
-    tot = (link.get("counters") or {}).get("total", {})
+    tot = link.get("total") or {}
     dropped = tot.get("dropped", {})
     ndrop = sum(dropped.values()) if isinstance(dropped, dict) else dropped
     line = (f"t={t:7.2f}/{n_steps * dt:g} s  {t / wall if wall > 0 else 0:5.1f}x real time  "

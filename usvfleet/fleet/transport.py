@@ -791,7 +791,7 @@ class Keys:
             }
         elif name == "link":
             table = {
-                "publish": [self._k("step", "*"), self.stats("link"), self.events],
+                "publish": [self._k("step", "*"), self.stats("link"), self.stats("link/total"), self.events],
                 "subscribe": [self.radio_tx_all, self.truth("tick")],
                 "serve": [self.control_net],
                 "watch": [self.alive("viz")],  # its statistics at the viewer's rate only while one is there

@@ -87,8 +87,11 @@ radio/tx/<i>       codec bytes                  the index pair (2 bytes), or a c
 stats/trigger/<i>  ``<Qdii``                    k, t, index x, index y (raw strategy: 0, 0)
 stats/clock        JSON                         ``{"phase": "start" | "stop", "steps": ...}`` (the plant)
 stats/link         JSON                         ``{"t_s", "counters": {"links": {"i->j": {...}}, "total": {...}},
-                                                "link_state": {"i->j": state}}`` (the link emulator; checked
-                                                by :func:`unpack_link_stats`)
+                                                "link_state": {"i->j": state}}`` (the link emulator, while a
+                                                viewer is in the run; checked by :func:`unpack_link_stats`)
+stats/link/total   JSON                         ``{"t_s", "total": {...}}`` (the link emulator, every 0.5 s of
+                                                wall time, for the launcher's progress line; checked by
+                                                :func:`unpack_link_total`)
 stats/final/<name> JSON                         a process's final figures
 ================== ============================ ==========================================
 
@@ -299,6 +302,21 @@ def _finite_number(x: object) -> bool:
     return isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)
 
 
+def _check_counters(key: str, name: str, entry: object) -> None:
+    """Raise :class:`WireError` unless ``entry`` is the counters of one link (or the ``total``): every field
+    a finite number or null, ``dropped`` a map of reason -> count (in ``total`` also a count)."""
+    if not isinstance(entry, dict):
+        raise WireError(f"{key}: counters of {name!r} are not an object")
+    for field, value in entry.items():
+        if field == "dropped" and isinstance(value, dict):
+            if not all(isinstance(r, str) and _finite_number(n) for r, n in value.items()):
+                raise WireError(f"{key}: {name!r} dropped: counts by reason expected")
+        elif value is not None and not _finite_number(value):
+            raise WireError(f"{key}: {name!r} {field}: a number expected")
+    if isinstance(entry.get("dropped"), (int, float)) and name != "total":
+        raise WireError(f"{key}: {name!r} dropped: counts by reason expected")
+
+
 def unpack_link_stats(payload: bytes) -> tuple[float, dict[str, Any], dict[str, str] | None]:
     """``(t_s, counters, link_state)`` of a ``stats/link`` message, checked to have the link emulator's shape.
 
@@ -309,7 +327,7 @@ def unpack_link_stats(payload: bytes) -> tuple[float, dict[str, Any], dict[str, 
     Raises
     ------
     WireError
-        On anything else: its receivers (the viz process, the launcher) count it and drop it whole.
+        On anything else: its receiver (the viz process) counts it and drops it whole.
     """
     try:
         d = json.loads(payload)
@@ -322,18 +340,22 @@ def unpack_link_stats(payload: bytes) -> tuple[float, dict[str, Any], dict[str, 
     if not isinstance(links, dict) or not isinstance(total, dict):
         raise WireError("stats/link: links and total must be objects")
     for name, entry in [*links.items(), ("total", total)]:
-        if not isinstance(entry, dict):
-            raise WireError(f"stats/link: counters of {name!r} are not an object")
-        for field, value in entry.items():
-            if field == "dropped" and isinstance(value, dict):
-                if not all(isinstance(r, str) and _finite_number(n) for r, n in value.items()):
-                    raise WireError(f"stats/link: {name!r} dropped: counts by reason expected")
-            elif value is not None and not _finite_number(value):
-                raise WireError(f"stats/link: {name!r} {field}: a number expected")
-        if isinstance(entry.get("dropped"), (int, float)) and name != "total":
-            raise WireError(f"stats/link: {name!r} dropped: counts by reason expected")
+        _check_counters("stats/link", name, entry)
     states = d.get("link_state") or None
     if states is not None and not (isinstance(states, dict)
                                    and all(isinstance(k, str) and isinstance(v, str) for k, v in states.items())):
         raise WireError("stats/link: link_state must map links to states")
     return float(d["t_s"]), counters, states
+
+
+def unpack_link_total(payload: bytes) -> tuple[float, dict[str, Any]]:
+    """``(t_s, total)`` of a ``stats/link/total`` message (the launcher's progress line), checked like the
+    ``total`` of :func:`unpack_link_stats`; raises :class:`WireError` on anything else."""
+    try:
+        d = json.loads(payload)
+    except (ValueError, RecursionError) as err:
+        raise WireError(f"stats/link/total: not JSON ({type(err).__name__})") from None
+    if not isinstance(d, dict) or set(d) != {"t_s", "total"} or not _finite_number(d["t_s"]):
+        raise WireError("stats/link/total: an object of a finite t_s and total expected")
+    _check_counters("stats/link/total", "total", d["total"])
+    return float(d["t_s"]), d["total"]

@@ -32,7 +32,8 @@ its counters on ``stats/final/link``; during the run it publishes them on
 ``stats/link`` every ``viz.link_stats_period_s`` of simulation time while a
 viewer is in the run (the in-process runtime's rate, so the viewer's drop marks
 and network plots are as timely in both runtimes; it watches the viewer's
-liveliness token), and at least every 0.5 s of wall time.
+liveliness token), and their totals on ``stats/link/total`` every 0.5 s of wall
+time (the launcher's progress line).
 """
 
 from __future__ import annotations
@@ -94,6 +95,7 @@ class LinkProcess:
         self.model = build_link_model(sc, self.links, validate=receiver.accepts)
         self.pub_step = [fp.publisher(fp.keys.step(i)) for i in range(self.n + 1)]  # 0: the leader
         self.pub_stats = fp.publisher(fp.keys.stats("link"))
+        self.pub_total = fp.publisher(fp.keys.stats("link/total"))
         self.transport = {"tx_malformed": 0, "tx_unknown_sender": 0, "tx_late": 0, "tx_received": 0,
                           "rx_published": 0, "tx_unframed": 0}
         self.events: list[dict] = []
@@ -104,8 +106,8 @@ class LinkProcess:
         fp.subscribe(fp.keys.truth("tick"), "tick")
         self._queryable = fp.session.declare_queryable(fp.keys.control_net, self._on_control, complete=True)
         # the statistics at the viewer's rate (viz.link_stats_period_s of simulation time) while a viewer is
-        # in the run; otherwise every 0.5 s of wall time, for the launcher's progress line (each costs
-        # about 0.6 ms: counters of every link, their state, JSON)
+        # in the run (each costs about 0.1 ms to build and as much to check at its receiver: counters of every
+        # link, their state, JSON); only the totals every 0.5 s of wall time, for the launcher's progress line
         self.viewer = threading.Event()
         fp.watch("viz", lambda alive: self.viewer.set() if alive else self.viewer.clear())
 
@@ -317,12 +319,14 @@ class LinkProcess:
         self.next_k = k + 1
         if self.checkpoint.due():
             self.fate_log.append(self.model.fate_rows())
-        now = time.perf_counter()
-        if (self.viewer.is_set() and t + 1e-9 >= self.next_stats_t) or now - self.last_stats > 0.5:
-            self.last_stats = now
+        if self.viewer.is_set() and t + 1e-9 >= self.next_stats_t:
             self.next_stats_t = t + self.stats_period_s
             self.pub_stats.put(json.dumps({"t_s": t, "counters": self.model.counters(),
                                            "link_state": _link_state(self.model)}).encode())
+        now = time.perf_counter()
+        if now - self.last_stats > 0.5:
+            self.last_stats = now
+            self.pub_total.put(json.dumps({"t_s": t, "total": self.model.counters()["total"]}).encode())
 
     def publish_stop(self, t: float) -> None:
         """Tell the vessels and the leader that the run is over."""
