@@ -441,6 +441,33 @@ def test_fleet_equals_inprocess_with_the_change_code_and_requests(tmp_path):
     assert np.abs(za["positions"] - zb["positions"]).max() <= 1e-9
 
 
+@pytest.mark.parametrize("strategy", ["event-triggered-predict", "periodic-index"])
+def test_fleet_equals_inprocess_when_every_sensing_is_known_ahead(strategy, tmp_path):
+    """Strategies that sense every step (event-triggered) or at their period, with sensing noise: every
+    measurement comes with the step message, none is queried, and the run is the in-process one."""
+    base = S.load("paper")
+    sc = base.with_overrides(duration_s=3.0, communication={**base.communication.model_dump(), "strategy": strategy},
+                             sensing={**base.sensing.model_dump(), "noise_std_m": 0.05})
+    f = tmp_path / "scenario.toml"
+    f.write_text(sc.to_toml())
+    ref = simulate(sc, tmp_path / "inproc")
+    out = tmp_path / "fleet"
+    proc = start_run(out, "--scenario", str(f), duration=3.0)
+    code, _, err = finish(proc)
+    assert code == 0, err[-3000:]
+    assert_no_leftovers(proc.pid)
+    fleet = json.loads((out / "summary.json").read_text())
+    steps = fleet["steps"]
+    for i in range(1, 6):
+        v = fleet[str(i)]
+        assert v["trigger_times_s"] == ref.summary[str(i)]["trigger_times_s"] and v["triggers"] >= 1
+        assert v["sense_queries"] == 0 and v["sensed_unused"] == 0
+        assert v["sensed_in_step"] == (steps if strategy.startswith("event") else v["triggers"])
+    assert (out / "radio.csv").read_text() == (tmp_path / "inproc" / "radio.csv").read_text()
+    za, zb = np.load(out / "timeseries.npz"), np.load(tmp_path / "inproc" / "timeseries.npz")
+    assert np.abs(za["positions"] - zb["positions"]).max() <= 1e-9
+
+
 def test_net_set_changes_links_of_a_running_fleet(tmp_path):
     out = tmp_path / "ctl"
     proc = start_run(out, duration=600.0)
