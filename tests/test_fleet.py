@@ -377,16 +377,21 @@ def _impaired_paper(tmp_path) -> Path:
     return f
 
 
+def _lockstep_fleet(out: Path, scenario_file: Path, duration_s: float) -> dict:
+    """``summary.json`` of a lockstep fleet run of ``scenario_file`` into ``out`` that ended cleanly."""
+    proc = start_run(out, "--scenario", str(scenario_file), duration=duration_s)
+    code, _, err = finish(proc)
+    assert code == 0, err[-3000:]
+    assert_no_leftovers(proc.pid)
+    return json.loads((out / "summary.json").read_text())
+
+
 def test_fleet_equals_inprocess_under_impairments(tmp_path):
     f = _impaired_paper(tmp_path)
     sc = S.load(f).with_overrides(duration_s=6.0)
     ref = simulate(sc, tmp_path / "inproc")
     out = tmp_path / "fleet"
-    proc = start_run(out, "--scenario", str(f), duration=6.0)
-    code, _, err = finish(proc)
-    assert code == 0, err[-3000:]
-    assert_no_leftovers(proc.pid)
-    fleet = json.loads((out / "summary.json").read_text())
+    fleet = _lockstep_fleet(out, f, 6.0)
     tot = fleet["network"]["total"]
     assert tot["dropped"]["partition"] > 0 and sum(tot["dropped"].values()) > tot["dropped"]["partition"]
     # every delivery the link made reached its vessel; what the model marked delivered
@@ -417,11 +422,7 @@ def test_fleet_equals_inprocess_with_the_change_code_and_requests(tmp_path):
     ref = simulate(sc, tmp_path / "inproc")
     assert sum(ref.summary[str(i)]["requests_sent"] for i in range(1, 6)) > 0
     out = tmp_path / "fleet"
-    proc = start_run(out, "--scenario", str(f), duration=5.0)
-    code, _, err = finish(proc)
-    assert code == 0, err[-3000:]
-    assert_no_leftovers(proc.pid)
-    fleet = json.loads((out / "summary.json").read_text())
+    fleet = _lockstep_fleet(out, f, 5.0)
     assert fleet["transport"]["tx_unframed"] == 0
     radio = (out / "radio.csv").read_text()
     assert radio == (tmp_path / "inproc" / "radio.csv").read_text()  # message by message, bits included
@@ -452,11 +453,7 @@ def test_fleet_equals_inprocess_when_every_sensing_is_known_ahead(strategy, tmp_
     f.write_text(sc.to_toml())
     ref = simulate(sc, tmp_path / "inproc")
     out = tmp_path / "fleet"
-    proc = start_run(out, "--scenario", str(f), duration=3.0)
-    code, _, err = finish(proc)
-    assert code == 0, err[-3000:]
-    assert_no_leftovers(proc.pid)
-    fleet = json.loads((out / "summary.json").read_text())
+    fleet = _lockstep_fleet(out, f, 3.0)
     steps = fleet["steps"]
     for i in range(1, 6):
         v = fleet[str(i)]
