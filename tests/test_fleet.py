@@ -57,13 +57,14 @@ def wait_for(pred, timeout_s: float, what: str) -> None:
 def lockstep_runs(tmp_path_factory) -> tuple[Path, Path]:
     """Two lockstep fleet runs of the paper scenario with one seed (10 s simulated).
 
-    The first takes the default, direct data path; the second sends every message through the router
-    (``fleet.data_path = "router"``): the two must be identical.
+    The first takes the defaults: the direct data path, measurements known ahead with the step message. The
+    second sends every message through the router (``fleet.data_path = "router"``) and queries every
+    measurement (``fleet.sense_in_step = false``): the two must be identical.
     """
     outs = []
     for n, data_path in enumerate(("direct", "router")):
         out = tmp_path_factory.mktemp(f"fleet{n}")
-        proc = start_run(out, defaults={"fleet.data_path": data_path})
+        proc = start_run(out, defaults={"fleet.data_path": data_path, "fleet.sense_in_step": data_path == "direct"})
         code, _, err = finish(proc)
         assert code == 0, err[-3000:]
         assert_no_leftovers(proc.pid)
@@ -100,9 +101,17 @@ def test_fleet_equals_inprocess(lockstep_runs, tmp_path):
 
 
 def test_two_lockstep_runs_identical(lockstep_runs):
-    """Same scenario and seed, direct data path and through the router: identical runs."""
+    """Same scenario and seed, direct data path and through the router, measurements with the step message
+    and by query: identical runs."""
     assert [json.loads((d / "run.json").read_text())["data_path"] for d in lockstep_runs] == ["direct", "router"]
     a, b = (json.loads((d / "summary.json").read_text()) for d in lockstep_runs)
+    # the second run queried every measurement the first had with its step messages
+    for i in a["vessel_ids"]:
+        va, vb = a[str(i)], b[str(i)]
+        assert (va["sensed_in_step"], va["sense_queries"]) == (va["triggers"], 0)
+        assert (vb["sensed_in_step"], vb["sense_queries"]) == (0, va["triggers"])
+        for v in (va, vb):
+            del v["sensed_in_step"], v["sense_queries"]
     volatile = {"wall_s", "plant_wall_s", "realtime_factor", "processes", "timeline_s"}  # wall-clock figures
     assert {k: v for k, v in a.items() if k not in volatile} == {k: v for k, v in b.items() if k not in volatile}
     assert (lockstep_runs[0] / "radio.csv").read_text() == (lockstep_runs[1] / "radio.csv").read_text()
