@@ -42,13 +42,15 @@ strategy's :meth:`~usvfleet.agents.strategy.Strategy.senses_at`: the
 self-triggered schemes at their scheduled crossing time, the periodic ones at
 their period, the event-triggered ones at every step); the plant then takes
 the vessel's relative measurement as it publishes that step's tick, from the
-same state a query would see (for step 0, which no command precedes, it asks a
-fresh copy of the vessel's agent built from the same scenario), and the link emulator relays it unchanged in
-the vessel's step message. Any other sensing (a trigger brought forward by a
-neighbour's message, a request, a silent sender) is a query to the plant
-(``sense/<i>``), answered from the step's state as before. The measurement is
-never taken when the vessel will not use it: its noise draws stay in the
-in-process runtime's order (``fleet.sense_in_step`` off: every sensing a query).
+same state a query would see (for step 0, which no command precedes, it asks
+a fresh copy of the vessel's agent built from the same scenario), and the
+link emulator relays it unchanged in the vessel's step message. Any other
+sensing (a trigger brought forward by a neighbour's message, a request, a
+silent sender) is a query to the plant (``sense/<i>``), answered from the
+step's state as before. In lockstep the measurement is never taken when the
+vessel will not use it: its noise draws stay in the in-process runtime's
+order (a paced vessel that skips a step leaves that step's one unused:
+``sensed_unused``). ``fleet.sense_in_step`` off: every sensing a query.
 
 Wire formats (little endian, ``struct``), all on keys of :class:`usvfleet.fleet.transport.Keys`:
 

@@ -43,7 +43,7 @@ from usvfleet.config.builder import build_agent, build_plant, edge_names
 from usvfleet.config.faults import FaultSchedule
 from usvfleet.config.scenario import n_steps_of
 from usvfleet.fleet.node import FleetProcess, add_process_args, peak_rss_mb, run_main
-from usvfleet.fleet.transport import LivenessWatcher, wait_matching
+from usvfleet.fleet.transport import LivenessWatcher, pack_f64, wait_matching
 from usvfleet.fleet.wire import CMD, CMD_SENSE_NEXT, pack_sensed, pack_stop_tick, pack_tick, sender_of
 from usvfleet.output.checkpoint import Periodic
 from usvfleet.output.record import ROWS_FILE, RunRecorder, write_summary
@@ -140,7 +140,7 @@ class PlantProcess:
         vals = [c for xy in m.neighbours for c in xy]
         if m.leader is not None:
             vals.extend(m.leader)
-        return struct.pack(f"<{len(vals)}d", *vals)
+        return pack_f64(*vals)
 
     # ------------------------------------------------------------ publishing
     def _publish_step(self, k: int, t: float, tx_prev: int) -> None:

@@ -34,6 +34,7 @@ from usvfleet.config.faults import FaultSchedule
 from usvfleet.config.scenario import n_steps_of
 from usvfleet.errors import RunError
 from usvfleet.fleet.node import FleetProcess, add_process_args, run_main
+from usvfleet.fleet.transport import MalformedMessage, unpack_f64
 from usvfleet.fleet.wire import (
     CMD,
     CMD_SENSE_NEXT,
@@ -115,9 +116,10 @@ def run_vessel(fp: FleetProcess, vid: int) -> int:
     sensed_unused = 0  # ... and were not used (a strategy's senses_at was wrong; paced: a step skipped)
 
     def measurement_of(raw: bytes) -> RelativeMeasurement | None:
-        if len(raw) != 8 * n_values:
+        try:
+            vals = unpack_f64(raw, n_values)
+        except MalformedMessage:
             return None
-        vals = struct.unpack(f"<{n_values}d", raw)
         nb = tuple((vals[2 * k], vals[2 * k + 1]) for k in range(n_nb))
         ld = (vals[2 * n_nb], vals[2 * n_nb + 1]) if vp.sees_leader else None
         return RelativeMeasurement(nb, ld)
