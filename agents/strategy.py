@@ -136,7 +136,8 @@ class Strategy:
         requests): the fleet's plant then takes the measurement in advance and sends it with the step
         message, saving the vessel a query and its wait. A measurement taken and not used would draw
         the plant's noise generator out of the in-process runtime's order, so where in doubt: False
-        (the default: the vessel queries when it senses).
+        (the default: the vessel queries when it senses). A fleet run counts broken promises per
+        vessel as ``sensed_unused`` in ``summary.json``, and a lockstep vessel says so in its log.
 
         Parameters
         ----------

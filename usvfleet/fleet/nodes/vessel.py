@@ -231,6 +231,10 @@ def run_vessel(fp: FleetProcess, vid: int) -> int:
             pub_trig.put(TRIGGER.pack(k, t, ix, iy))
         last_t = t
     fp.mark_clock("stop")
+    if sensed_unused and fp.lockstep:  # a broken promise of the strategy's senses_at: the noise draws moved
+        print(f"vessel-{vid}: {sensed_unused} measurements taken for it in advance were not used (its strategy's "
+              "senses_at promised sensing that did not happen): with sensing noise this run differs from the "
+              "in-process one", flush=True)
     fp.publish_final({
         "name": fp.name, "vessel": vid, "messages_sent": agent.messages_sent, "bits_sent": agent.bits_sent,
         "malformed_rx": agent.malformed + fp.counters.malformed, "unknown_sender_rx": agent.unknown_sender, "rx_received": rx_received,
