@@ -894,10 +894,14 @@ class FleetLogger:
         self._link_colors_of = link_state
         return self._link_colors
 
+    def _pairs_in(self, pos: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Rows in ``pos`` of each neighbour pair's two vessels, and whether both are in it (a fresh mask)."""
+        ia, ib = self._edge_rows[:, 0], self._edge_rows[:, 1]
+        return ia, ib, (ia >= 0) & (ib >= 0) & (ia < len(pos)) & (ib < len(pos))
+
     def _log_links(self, t: float, pos: np.ndarray, leader: np.ndarray, link_state: Mapping[str, str] | None) -> None:
         pair_colors, leader_colors = self._colors_of_links(link_state)
-        ia, ib = self._edge_rows[:, 0], self._edge_rows[:, 1]
-        drawn = (ia >= 0) & (ib >= 0) & (ia < len(pos)) & (ib < len(pos))
+        ia, ib, drawn = self._pairs_in(pos)
         drawn[drawn] = np.isfinite(pos[ia[drawn]]).all(axis=1) & np.isfinite(pos[ib[drawn]]).all(axis=1)
         ends = np.stack([pos[ia[drawn]], pos[ib[drawn]]], axis=1)  # (links drawn, 2 ends, xy)
         self._lines(E.LINKS, t, list(ends), [c for c, ok in zip(pair_colors, drawn.tolist()) if ok])
@@ -976,8 +980,7 @@ class FleetLogger:
             self._row(E.ERROR_SURGE, "scalars", t, None, body[:, 0].copy())
             self._row(E.ERROR_SWAY, "scalars", t, None, body[:, 1].copy())
         if self._edges:
-            ia, ib = self._edge_rows[:, 0], self._edge_rows[:, 1]
-            known = (ia >= 0) & (ib >= 0) & (ia < len(pos)) & (ib < len(pos))
+            ia, ib, known = self._pairs_in(pos)
             dist = np.full(len(ia), math.nan)
             d = pos[ia[known]] - pos[ib[known]]
             dist[known] = np.hypot(d[:, 0], d[:, 1])

@@ -206,10 +206,11 @@ DEFAULTS: dict[str, Any] = {
     # instead of a query to the plant and the vessel's wait for the answer (False: every sensing a query).
     # A query holds a paced vessel's step for 4.8 ms (median; 0.08 ms without one: bench/bench_limit.py
     # --pairs 0 --paced --paced-cases 20:0.01 with USVFLEET_DEFAULTS='{"fleet.sense_in_step": false}')
-    # and caused most late steps:
-    # paced late steps, medians of three AB-BA pairs, 0.4 against 0.9 % at 20 vessels / dt 10 ms and 1.3
-    # against 7.6 % at 50 vessels / dt 20 ms (bench/bench_limit.py --pairs 0 --paced --paced-cases
-    # 20:0.01,50:0.02 --paced-duration 15 --baseline '{"fleet.sense_in_step": false}' --baseline-pairs 3)
+    # and caused most late steps. Paced late steps, medians of three AB-BA pairs in two runs on
+    # 2026-12-21: 0.4 and 0.9 % against 0.9 and 2.9 % at 20 vessels / dt 10 ms; at 50 vessels / dt 20 ms
+    # 1.3 against 7.6 % in a calm minute, 34 against 39 % in a slow one (bench/bench_limit.py --pairs 0
+    # --paced --paced-cases 20:0.01,50:0.02 --paced-duration 15 --baseline '{"fleet.sense_in_step": false}'
+    # --baseline-pairs 3)
     "fleet.sense_in_step": True,
     # viewer / recording (the viz process and `simulate --viewer/--serve/--rrd`)
     # map frames every 0.2 s of simulation time (5 Hz): smooth enough to watch, cheap to log
@@ -237,8 +238,8 @@ DEFAULTS: dict[str, Any] = {
     # kill -9 of it loses at most this much of the recording (the run goes on, and its time series, fate
     # log and summary keep fleet.checkpoint_s). A flush is one chunk per entity (~55 for the paper
     # fleet, ~0.1 ms each): at fleet.checkpoint_s (0.5 s) the flushes were close to half of the
-    # recording's CPU in a lockstep run (bench/bench_viz.py --paper: 205 of 464 ms per paper run, 68 of
-    # 257 at this period), more the slower the run went
+    # recording's CPU in a lockstep run (bench/bench_viz.py --paper, 2026-12-21: 179-205 of 323-464 ms
+    # per paper run, 54-68 of 174-257 at this period), more the slower the run went
     "viz.checkpoint_s": 2.0,
     # what a live viewer (--serve, --connect, --viewer) gets: "decimated" (its own lighter stream:
     # the map at viz.live_map_period_s, plots at viz.live_scalar_period_s, no detail plots, layers

@@ -193,6 +193,8 @@ class Collector:
                 self.malformed += 1
             else:
                 self.finals[name] = data
+                if name == "link" and data["network"].get("total"):  # the run's own totals: the last word
+                    self.link = {"total": data["network"]["total"], "final": True}
 
     def _on_json(self, attr: str):
         def cb(sample: zenoh.Sample) -> None:
@@ -214,6 +216,8 @@ class Collector:
                 return
             with self.lock:
                 self.received += 1
+                if attr == "link" and self.link.get("final"):
+                    return  # a progress message behind the link emulator's final statistics
                 setattr(self, attr, data)
                 if attr == "progress":
                     self.progress_at = time.monotonic()
@@ -843,8 +847,6 @@ def _print_progress(collector: Collector, n_steps: int, dt: float, wall0: float,
     with collector.lock:
         prog = dict(collector.progress)
         link = dict(collector.link)
-        if final and "link" in collector.finals:  # the totals of the whole run, not the last progress message's
-            link = {"total": collector.finals["link"].get("network", {}).get("total") or link.get("total")}
     t = n_steps * dt if final else prog.get("t_s", 0.0)
     wall = time.perf_counter() - wall0
     tot = link.get("total") or {}
