@@ -128,25 +128,35 @@ def bench(n: int, steps: int, dt: float, out_dir: Path) -> dict[str, float]:
 
 
 def paper_inputs() -> list[tuple]:
-    """What a viz process gets in a paper run, in order: ``("state", k, t, xy, psi, leader, link_state)``,
-    ``("link", k, t, counters)`` every ``viz.link_stats_period_s``, ``("trigger", k, t, vessel, index)``
-    and ``("event", k, t, text)``, captured from the in-process runtime."""
-    import copy
-
+    """What a viz process gets in a paper run, in order: ``("frames", bytes)`` (a ``truth/frame`` message of
+    ``viz.frames_per_message`` ticks, at the plant's rule), ``("link", bytes)`` (a ``stats/link`` message every
+    ``viz.link_stats_period_s``), ``("trigger", k, t, vessel, index)`` and ``("event", k, t, text)``, captured
+    from the in-process runtime and put in the fleet's wire form."""
     from usvfleet.config import defaults as D
     from usvfleet.config import scenario as S
+    from usvfleet.fleet.wire import pack_link_stats, pack_tick
     from usvfleet.inproc import simulate
 
     items: list[tuple] = []
-    period_s = float(D.get("viz.link_stats_period_s"))
-    next_link = [0.0]
+    link_period_s = float(D.get("viz.link_stats_period_s"))
+    frame_period_s = float(D.get("viz.scalar_period_s"))
+    per_message = int(D.get("viz.frames_per_message"))
+    next_t = {"link": 0.0, "frame": 0.0}
+    frames: list[bytes] = []
 
     def on_step(k, t, plant, links) -> None:
-        items.append(("state", k, t, plant.positions().copy(), plant.psi.copy(), tuple(plant.leader_position()),
-                      dict(links.link_state() or {})))
-        if t + 1e-9 >= next_link[0]:
-            next_link[0] = t + period_s
-            items.append(("link", k, t, copy.deepcopy(links.counters())))
+        if t >= next_t["frame"] - 1e-9:  # the plant's rule (usvfleet.fleet.nodes.plant)
+            next_t["frame"] = t + frame_period_s
+            xy = plant.positions()
+            zeros = np.zeros(len(xy))
+            frames.append(pack_tick(k, t, 0, tuple(plant.leader_position()), xy[:, 0], xy[:, 1], plant.psi, zeros,
+                                    zeros, zeros))
+            if len(frames) >= per_message:
+                items.append(("frames", b"".join(frames)))
+                frames.clear()
+        if t + 1e-9 >= next_t["link"]:
+            next_t["link"] = t + link_period_s
+            items.append(("link", pack_link_stats(k, t, links.counter_rows(), list(links.link_state().values()))))
 
     def on_trigger(k, t, vid, index) -> None:
         items.append(("trigger", k, t, vid, None if index is None else tuple(index)))
@@ -155,36 +165,43 @@ def paper_inputs() -> list[tuple]:
         items.append(("event", 0, t, text))
 
     simulate(S.load("paper"), on_step=on_step, on_trigger=on_trigger, on_event=on_event)
+    if frames:
+        items.append(("frames", b"".join(frames)))
     return items
 
 
 def replay_paper(items: list[tuple], flush_every_s: float, out_dir: Path) -> dict[str, float]:
     """CPU time (ms) of recording ``items`` (:func:`paper_inputs`), flushed every ``flush_every_s`` of simulation time.
 
-    Returns the total and its parts: ``map`` and ``scalar`` frames, ``link`` snapshots, ``trigger`` and
-    ``event`` calls, ``skip`` (steps with nothing due) and ``flush`` (the checkpoints and the last flush).
+    Returns the total and its parts: ``frames`` (decoding and logging them: the map and the plots),
+    ``link`` snapshots (decoding and logging), ``trigger`` and ``event`` calls, and ``flush`` (the checkpoints
+    and the last flush).
     """
     from usvfleet.config import scenario as S
+    from usvfleet.fleet.wire import unpack_frames, unpack_link_stats
     from usvfleet.output.runviz import RunViz
 
-    viz = RunViz(S.load("paper"), ViewerOptions(rrd=out_dir / "paper.rrd"), run_name="bench-paper")
+    sc = S.load("paper")
+    viz = RunViz(sc, ViewerOptions(rrd=out_dir / "paper.rrd"), run_name="bench-paper")
+    n = viz.fp.n
     acc: dict[str, float] = {}
     next_flush = flush_every_s
     for item in items:
-        kind, k, t = item[:3]
+        kind = item[0]
         t0 = time.thread_time()
-        if kind == "state":
-            if viz.state_due(t):
-                maps = viz.log.stats.map_frames
-                viz.state(k, t, item[3], item[4], item[5], item[6] or None)
-                kind = "map" if viz.log.stats.map_frames != maps else "scalar"
-            else:
-                kind = "skip"
+        if kind == "frames":
+            f = unpack_frames(item[1], n)
+            viz.states(f.k, f.t_s, f.xy, f.psi, f.leader_xy, None)
+            t = float(f.t_s[-1])
         elif kind == "link":
-            viz.link_stats(t, item[3], step=k)
+            k, snap = unpack_link_stats(item[1], n)
+            viz.link_stats(snap.t_s, snap, step=k)
+            t = snap.t_s
         elif kind == "trigger":
-            viz.trigger(t, item[3], item[4], step=k)
+            t = item[2]
+            viz.trigger(t, item[3], item[4], step=item[1])
         else:
+            t = item[2]
             viz.event(t, item[3], "WARN")
         acc[kind] = acc.get(kind, 0.0) + time.thread_time() - t0
         if t >= next_flush:

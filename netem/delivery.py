@@ -25,8 +25,8 @@ from typing import Any
 
 from usvfleet.netem.queueing import Transmitter
 
-__all__ = ["DROP_REASONS", "STEP_TOLERANCE", "Deliveries", "Delivery", "LinkLedger", "latency_stats", "link_counters",
-           "total_counters"]
+__all__ = ["COUNTER_COLUMNS", "DROP_REASONS", "STEP_TOLERANCE", "Deliveries", "Delivery", "LinkLedger", "counter_row",
+           "latency_stats", "link_counters", "total_counters"]
 
 #: Every reason a message can be dropped for (keys of ``counters()[...]["dropped"]``).
 DROP_REASONS: tuple[str, ...] = (
@@ -40,6 +40,10 @@ DROP_REASONS: tuple[str, ...] = (
     "jam",
     "corrupt-rejected",
 )
+
+#: The counters of one link in a :func:`counter_row`, after ``src`` and ``dst`` and before the drops by
+#: reason (:data:`DROP_REASONS`): what the viewer plots, without building :func:`link_counters`.
+COUNTER_COLUMNS: tuple[str, ...] = ("sent", "delivered", "bits_offered", "bits_delivered", "latency_mean_s", "queue_max")
 
 STEP_TOLERANCE = 1e-6  # fraction of a step: absorbs float error of k * dt_s
 
@@ -311,6 +315,17 @@ def link_counters(ledger: LinkLedger, transmitter: Transmitter) -> dict[str, Any
         "queue_max": transmitter.queue_max,
         "waiting": 0 if transmitter.waiting is None else 1,
     }
+
+
+def counter_row(ledger: LinkLedger, transmitter: Transmitter) -> tuple[float, ...]:
+    """One link's cumulative counters as numbers: ``src, dst``, then :data:`COUNTER_COLUMNS`, then the drops
+    in :data:`DROP_REASONS` order; ``latency_mean_s`` is NaN before the first delivery."""
+    histogram = ledger.latency_ns
+    count = sum(histogram.values())  # a few distinct step multiples: cheap, unlike the p99's sort
+    mean_s = sum(k * n for k, n in histogram.items()) / count * 1e-9 if count else math.nan
+    dropped = ledger.dropped
+    return (ledger.src, ledger.dst, ledger.sent, ledger.delivered, ledger.bits_offered, ledger.bits_delivered, mean_s,
+            transmitter.queue_max, *(dropped[r] for r in DROP_REASONS))
 
 
 def total_counters(entries: Iterable[dict[str, Any]], histograms: Iterable[Mapping[int, int]]) -> dict[str, Any]:

@@ -57,7 +57,8 @@ from usvfleet.netem.channel import channel_drop
 from usvfleet.netem.conditions import LinkConditions, cut_reason
 from usvfleet.netem.config import NetworkConfig, ScheduleEvent
 from usvfleet.netem.corruption import corrupt_payload
-from usvfleet.netem.delivery import DROP_REASONS, STEP_TOLERANCE, Deliveries, Delivery, link_counters, total_counters
+from usvfleet.netem.delivery import (DROP_REASONS, STEP_TOLERANCE, Deliveries, Delivery, counter_row, link_counters,
+                                     total_counters)
 from usvfleet.netem.link import Link
 from usvfleet.netem.loss import loss_drop
 from usvfleet.netem.params import ResolvedParams
@@ -380,6 +381,19 @@ class LinkEmulator:
         per_link = {link.name: link_counters(link.ledger, link.transmitter) for link in self._ordered}
         total = total_counters(per_link.values(), (link.ledger.latency_ns for link in self._ordered))
         return {"links": per_link, "total": total}
+
+    def counter_rows(self) -> list[tuple[float, ...]]:
+        """The viewer's share of :meth:`counters`, one row of numbers per link in :meth:`links` order.
+
+        Returns
+        -------
+        list of tuple
+            ``src, dst``, the cumulative :data:`~usvfleet.netem.delivery.COUNTER_COLUMNS`
+            (``latency_mean_s`` NaN before the first delivery), then the drops
+            by reason in :data:`DROP_REASONS` order. Cheaper than
+            :meth:`counters`: no dictionaries, no percentile.
+        """
+        return [counter_row(link.ledger, link.transmitter) for link in self._ordered]
 
     def link_state(self) -> dict[str, str]:
         """Per link ``"delivering"``, ``"lossy"``, ``"down"`` or ``"partitioned"`` (for the viewer).

@@ -551,27 +551,96 @@ def test_frame_messages_split_into_their_ticks() -> None:
         split_frames(ticks[0], n + 1)
 
 
-def test_link_statistics_of_another_shape_are_refused_whole() -> None:
-    """``stats/link`` of another shape raises WireError (its receivers count it and drop it), never a stray error."""
-    from usvfleet.fleet.wire import WireError, unpack_link_stats
+def test_link_statistics_travel_as_the_emulators_counters_and_other_shapes_are_refused_whole() -> None:
+    """``stats/link`` carries the emulator's counter rows and link states unchanged; a message of another
+    shape raises WireError (its receiver counts it and drops it), never a stray error."""
+    import numpy as np
 
-    good = {"t_s": 1.5, "link_state": {"1->2": "lossy"},
-            "counters": {"links": {"1->2": {"sent": 4, "delivered": 3, "dropped": {"loss": 1}, "bits_offered": 64,
-                                            "latency_mean_s": 0.01, "latency_p99_s": None, "queue_max": 1}},
-                         "total": {"sent": 4, "delivered": 3, "dropped": {"loss": 1}}}}
-    t, counters, states = unpack_link_stats(json.dumps(good).encode())
-    assert t == 1.5 and counters["links"]["1->2"]["dropped"] == {"loss": 1} and states == {"1->2": "lossy"}
-    bad = [b"not json", b"[]", b"{}", b'{"t_s": "1", "counters": {}}', b'{"t_s": NaN, "counters": {}}',
-           b'{"t_s": 1, "counters": []}', b'{"t_s": 1, "counters": {"links": []}}',
-           b'{"t_s": 1, "counters": {"links": {"1->2": {"dropped": [1]}}}}',
-           b'{"t_s": 1, "counters": {"links": {"1->2": {"dropped": 3}}}}',
-           b'{"t_s": 1, "counters": {"links": {"1->2": {"sent": "3"}}}}',
-           b'{"t_s": 1, "counters": {"links": {"1->2": {"sent": Infinity}}}}',
-           b'{"t_s": 1, "counters": {"total": {"dropped": {"loss": true}}}}',
-           b'{"t_s": 1, "counters": {}, "link_state": ["1->2"]}', b"[" * 100_000 + b"]" * 100_000]
+    from usvfleet.config import scenario as S
+    from usvfleet.fleet.wire import LINK_STATS_HEAD, WireError, pack_link_stats, unpack_link_stats
+    from usvfleet.netem import LinkEmulator, NetworkConfig
+    from usvfleet.netem.delivery import COUNTER_COLUMNS, DROP_REASONS
+    from usvfleet.viz.linkstats import COLUMN, LinkSnapshot
+
+    fp = S.resolve(S.load("paper"))
+    links = sorted({(0, 1), *((vp.id, j) for vp in fp.vessels for j in vp.neighbours)})
+    model = LinkEmulator(NetworkConfig(profile="lossy"), links, seed=7, dt_s=0.01)
+    positions = {v: (3.0 * v, 0.0) for v in range(fp.n + 1)}
+    for k in range(300):  # traffic with losses, so that the counters are not all zero
+        t = 0.01 * k
+        model.advance(t)
+        for src, dst in links[:5]:
+            model.send(t, src, dst, bytes([k % 256, 1]), 16, positions)
+        model.deliver_due(t)
+    rows, states = model.counter_rows(), list(model.link_state().values())
+    k, snap = unpack_link_stats(pack_link_stats(300, 3.0, rows, states), fp.n)
+    assert k == 300 and snap.t_s == 3.0 and snap.states == tuple(states) and snap.reasons == DROP_REASONS
+    assert [(int(a), int(b)) for a, b in zip(snap.src, snap.dst)] == model.links
+    c = len(COUNTER_COLUMNS)
+    assert np.array_equal(snap.values, np.array([r[2:2 + c] for r in rows]), equal_nan=True)
+    assert np.array_equal(snap.dropped, np.array([r[2 + c:] for r in rows]))
+    # the same numbers as the emulator's own counters, which the in-process runtime logs
+    counters = model.counters()
+    ref = LinkSnapshot.from_counters(3.0, counters, model.link_state())
+    assert ref.names == snap.names and snap.link_state == model.link_state()
+    assert np.allclose(ref.values, snap.values, equal_nan=True, rtol=1e-12, atol=0)
+    assert snap.values[:, COLUMN["sent"]].sum() == counters["total"]["sent"] > 0
+    for field in ("sent", "delivered", "bits_offered", "bits_delivered"):
+        assert snap.totals[field] == counters["total"][field]
+    assert snap.totals["dropped"] == sum(counters["total"]["dropped"].values()) > 0
+
+    good = pack_link_stats(300, 3.0, rows, states)
+    head = LINK_STATS_HEAD.size
+
+    def patched(link: int, field: str, value: float) -> bytes:
+        rec = np.frombuffer(good, dtype=_link_record_dtype(), offset=head).copy()
+        if field in ("src", "dst", "state"):
+            rec[field][link] = value
+        else:
+            rec["values"][link, COUNTER_COLUMNS.index(field)] = value
+        return good[:head] + rec.tobytes()
+
+    twice = np.frombuffer(good, dtype=_link_record_dtype(), offset=head).copy()
+    twice[1] = twice[0]
+    bad = [b"", good[:head - 1], good[:-1], good + b"\0",
+           LINK_STATS_HEAD.pack(1, 1.0, 0, c + 1, len(DROP_REASONS)),  # another layout of counters
+           LINK_STATS_HEAD.pack(1, float("nan"), 0, c, len(DROP_REASONS)),
+           patched(0, "sent", float("inf")), patched(0, "sent", -1.0), patched(0, "queue_max", float("nan")),
+           patched(0, "latency_mean_s", float("inf")), patched(0, "dst", 0), patched(0, "dst", fp.n + 1),
+           patched(0, "src", fp.n + 1), patched(2, "src", int(snap.dst[2])), patched(0, "state", 9),
+           good[:head] + twice.tobytes()]
     for payload in bad:
         with pytest.raises(WireError):
-            unpack_link_stats(payload)
+            unpack_link_stats(payload, fp.n)
+    # NaN is the mean latency of a link without deliveries yet
+    assert np.isnan(unpack_link_stats(patched(0, "latency_mean_s", float("nan")), fp.n)[1].values[0, COLUMN["latency_mean_s"]])
+
+
+def _link_record_dtype() -> np.dtype:
+    from usvfleet.fleet.wire import _LINK_RECORD
+
+    return _LINK_RECORD
+
+
+def test_frames_of_a_message_decode_together_as_one_by_one() -> None:
+    """``truth/frame``: the ticks of a message decode together to the arrays each would give alone."""
+    import numpy as np
+
+    from usvfleet.fleet.wire import WireError, pack_stop_tick, pack_tick, split_frames, unpack_frames, unpack_tick
+
+    n = 4
+    rng = np.random.default_rng(3)
+    ticks = [pack_tick(k, 0.05 * k, 0, tuple(rng.normal(size=2)), *rng.normal(size=(6, n))) for k in range(5)]
+    frames = unpack_frames(b"".join(ticks), n)
+    for f, payload in enumerate(split_frames(b"".join(ticks), n)):
+        one = unpack_tick(payload, n)
+        assert frames.k[f] == one.k and frames.t_s[f] == one.t_s and tuple(frames.leader_xy[f]) == one.leader_xy
+        assert np.array_equal(frames.xy[f], one.xy) and np.array_equal(frames.psi[f], one.psi)
+    assert unpack_frames(pack_stop_tick(1.0, 0), n) is None
+    nan_tick = pack_tick(1, float("nan"), 0, (0.0, 0.0), *np.zeros((6, n)))
+    for payload in (b"", ticks[0][:-1], b"".join(ticks) + b"\0", ticks[0] + nan_tick, ticks[0] + pack_stop_tick(1.0, 0)):
+        with pytest.raises(WireError):
+            unpack_frames(payload, n)
 
 
 def test_link_totals_of_another_shape_are_refused_whole() -> None:

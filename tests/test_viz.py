@@ -864,8 +864,9 @@ def test_viz_process_counts_and_drops_malformed_samples(tmp_path: Path) -> None:
     from types import SimpleNamespace
 
     from usvfleet.config import scenario as S
-    from usvfleet.fleet.nodes.viz import _take
-    from usvfleet.fleet.wire import TRIGGER, pack_tick
+    from usvfleet.config.builder import build_link_model, radio_links
+    from usvfleet.fleet.nodes.viz import _Intake
+    from usvfleet.fleet.wire import TRIGGER, pack_link_stats, pack_tick
     from usvfleet.output.runviz import RunViz
     from usvfleet.viz.cli import ViewerOptions
 
@@ -877,6 +878,11 @@ def test_viz_process_counts_and_drops_malformed_samples(tmp_path: Path) -> None:
         def frame(t: float) -> bytes:
             return pack_tick(1, t, 0, (0.0, 0.0), *(np.zeros(n) for _ in range(6)))
 
+        model = build_link_model(sc, radio_links(fp.params))
+
+        def stats(k: int, t: float) -> bytes:
+            return pack_link_stats(k, t, model.counter_rows(), list(model.link_state().values()))
+
         items = [
             ("trigger", "usvfleet/r/stats/trigger/2", TRIGGER.pack(3, math.inf, 1, 2), None),
             ("trigger", "usvfleet/r/stats/trigger/2", TRIGGER.pack(3, 0.03, 1, 2), None),
@@ -886,13 +892,15 @@ def test_viz_process_counts_and_drops_malformed_samples(tmp_path: Path) -> None:
             ("tick", "usvfleet/r/truth/frame", frame(0.0) + frame(0.05), None),
             ("tick", "usvfleet/r/truth/frame", frame(0.1)[:-1], None),
             ("link", "usvfleet/r/stats/link", b'{"t_s": 1, "counters": {"links": {"1->2": {"dropped": [1]}}}}', None),
+            ("link", "usvfleet/r/stats/link", stats(10, 0.1), None),
+            ("link", "usvfleet/r/stats/link", stats(10, 0.2)[:-1], None),  # truncated
+            ("link", "usvfleet/r/stats/link", stats(5, 0.05), None),  # earlier than the last one
             ("trigger", "usvfleet/r/stats/trigger/2", _struct.pack("<Q", 1), None),
         ]
-        state: dict | None = None
-        for item in items:
-            state, done = _take(viz, fp, item, state, False)
-            assert not done
-        assert fp.counters.malformed == 6
-        assert viz.log.stats.triggers == 1 and viz.log.stats.states_in == 2
+        intake = _Intake(viz, fp)
+        intake.take(items)
+        assert not intake.done
+        assert fp.counters.malformed == 8
+        assert viz.log.stats.triggers == 1 and viz.log.stats.states_in == 2 and viz.log.stats.link_in == 1
     finally:
         viz.close()

@@ -117,6 +117,51 @@ class ColumnBuffer:
         """
         if not math.isfinite(t_s):  # Rerun would refuse the entity's whole chunk at the flush, good rows too
             raise ValueError(f"{path}: a row at t = {t_s} s (a finite time is needed)")
+        rows = self._rows_of(path, kind)
+        rows.t_s.append(float(t_s))
+        rows.steps.append(int(step))
+        rows.data.append(data)
+        rows.extra.append(extra)
+        self.rows += 1
+
+    def add_rows(self, path: str, kind: str, t_s: np.ndarray, steps: np.ndarray, data: np.ndarray) -> None:
+        """Buffer several rows of ``path`` at once: row ``k`` is ``data[k]`` at ``t_s[k]``, step ``steps[k]``.
+
+        Parameters
+        ----------
+        path : str
+            Entity path.
+        kind : str
+            One of :data:`KINDS` (rows without ``extra``: ``scalars`` or ``points``); fixed per path.
+        t_s : numpy.ndarray, shape (S,)
+            Simulation times of the rows (s).
+        steps : numpy.ndarray, shape (S,)
+            Plant steps of the rows.
+        data : numpy.ndarray, shape (S, ...)
+            One row's data per entry along the first axis (not copied: pass an array nobody changes).
+
+        Raises
+        ------
+        ValueError
+            If a time is not finite, the lengths differ, or ``kind`` is unknown or not the path's kind.
+        """
+        # called for every entity of every batch: plain lists, no array checks (a few µs per call)
+        t = t_s.tolist() if isinstance(t_s, np.ndarray) else [float(x) for x in t_s]
+        if not all(map(math.isfinite, t)):
+            raise ValueError(f"{path}: a row at a time that is not finite")
+        st = steps.tolist() if isinstance(steps, np.ndarray) else [int(x) for x in steps]
+        if not len(t) == len(st) == len(data):
+            raise ValueError(f"{path}: {len(t)} times, {len(st)} steps and {len(data)} rows")
+        rows = self._by_path.get(path)
+        if rows is None or rows.kind != kind:
+            rows = self._rows_of(path, kind)
+        rows.t_s += t
+        rows.steps += st
+        rows.data.extend(data)
+        rows.extra += [None] * len(t)
+        self.rows += len(t)
+
+    def _rows_of(self, path: str, kind: str) -> _Rows:
         rows = self._by_path.get(path)
         if rows is None:
             if kind not in KINDS:
@@ -124,11 +169,7 @@ class ColumnBuffer:
             rows = self._by_path[path] = _Rows(kind)
         elif rows.kind != kind:
             raise ValueError(f"{path}: rows are {rows.kind!r}, not {kind!r}")
-        rows.t_s.append(float(t_s))
-        rows.steps.append(int(step))
-        rows.data.append(data)
-        rows.extra.append(extra)
-        self.rows += 1
+        return rows
 
     def flush(self) -> None:
         """Send every buffered row, one ``send_columns`` call per entity, and forget them."""

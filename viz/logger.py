@@ -38,6 +38,7 @@ All public methods are thread-safe.
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import math
 import re
@@ -54,6 +55,8 @@ from usvfleet.viz import entities as E
 from usvfleet.viz import palette as P
 from usvfleet.viz.blueprint import fleet_blueprint, live_blueprint
 from usvfleet.viz.columns import ColumnBuffer, Style
+from usvfleet.viz.linkstats import COLUMN as LINK_COLUMN
+from usvfleet.viz.linkstats import COUNTER_COLUMNS, LinkSnapshot, parse_link_key
 
 _EPS = 1e-9
 _LEVELS = {
@@ -143,17 +146,6 @@ class LoggerStats:
     chunks: int = 0
 
 
-@functools.lru_cache(maxsize=4096)  # a run has a few dozen keys, parsed at every snapshot and map frame
-def _parse_link_key(key: str) -> tuple[int, int] | None:
-    parts = key.replace(" ", "").split("->")
-    if len(parts) != 2:
-        return None
-    try:
-        return int(parts[0]), int(parts[1])
-    except ValueError:
-        return None
-
-
 def _pair_key(i: int, j: int) -> str:
     a, b = (i, j) if i <= j else (j, i)
     return f"{a}-{b}"
@@ -190,11 +182,16 @@ def _bezier_weights(n: int) -> np.ndarray:
     return np.stack([(1 - s) ** 2, 2 * (1 - s) * s, s**2], axis=1)
 
 
-def _arc(a: np.ndarray, b: np.ndarray, bulge: float, n: int = 9) -> np.ndarray:
-    """A quadratic arc from ``a`` to ``b`` bulging to the left by ``bulge`` × length."""
+def _arcs(a: np.ndarray, b: np.ndarray, bulge: float, n: int = 9) -> np.ndarray:
+    """Quadratic arcs (M, n, 2) from each ``a`` to each ``b`` (M, 2), bulging to the left by ``bulge`` × length."""
     d = b - a
-    ctrl = (a + b) / 2 + bulge * np.array([-d[1], d[0]])
-    return _bezier_weights(n) @ np.stack([a, ctrl, b])
+    ctrl = (a + b) / 2 + bulge * np.stack([-d[:, 1], d[:, 0]], axis=1)
+    return np.einsum("kj,mjx->mkx", _bezier_weights(n), np.stack([a, ctrl, b], axis=1))
+
+
+def _arc(a: np.ndarray, b: np.ndarray, bulge: float, n: int = 9) -> np.ndarray:
+    """One of :func:`_arcs`: (n, 2) from ``a`` to ``b``."""
+    return _arcs(np.asarray(a, dtype=float)[None], np.asarray(b, dtype=float)[None], bulge, n)[0]
 
 
 class FleetLogger:
@@ -315,12 +312,10 @@ class FleetLogger:
         self._last_t = -math.inf
         self._pings: list[tuple[float, int]] = []
         self._drops: list[tuple[float, int, int]] = []
-        self._last_pos: np.ndarray | None = None
         self._anchors_of: np.ndarray | None = None  # the frame whose node positions _anchors holds
         self._anchors: dict[int, np.ndarray] = {}
         self._link_colors_of: Any = None  # the link-state snapshot whose colours _link_colors holds
         self._link_colors: tuple[list[Any], list[Any]] = ([], [])
-        self._last_leader = np.full(2, np.nan)
         self._trail_piece = 0
         self._trail: list[list[tuple[float, float]]] = []
         self._trail_styled: set[int] = set()
@@ -328,11 +323,14 @@ class FleetLogger:
         self._label_offset = np.zeros(2)
         self._legend_arrows: list[tuple[str, tuple[int, ...]]] = []
         # link statistics
-        self._link_order: list[str] = []
+        self._link_order: list[str] = []  # "i->j", in order of appearance: the series of the per-link plots
+        self._link_pos: dict[str, int] = {}  # its inverse
         self._senders: list[int] = []
+        self._link_sender = np.zeros(0, dtype=np.intp)  # each link's sender, as its place in _senders
         self._drop_reasons: list[str] = []
-        self._prev_drop_sum: dict[str, float] = {}  # each link's drops (all reasons) at the last snapshot
-        self._prev_rate_values: dict[str, tuple[float | None, ...]] = {}  # its _SENDER_RATE_FIELDS then
+        self._rows_of: tuple[Any, ...] = (None, None, None, None)  # _link_rows' answer for the last link set
+        self._prev_drop_sum = np.zeros(0)  # each link's drops (all reasons) at the last snapshot
+        self._prev_values = np.zeros((0, len(COUNTER_COLUMNS)))  # its counters then (NaN: unknown)
         self._prev_total: dict[str, float] = {}
         self._prev_link_t: float | None = None
 
@@ -723,20 +721,28 @@ class FleetLogger:
 
     # ----------------------------------------------------------------- state
 
-    def map_due(self, t_s: float) -> bool:
-        """Whether :meth:`log_state` at ``t_s`` would log a map frame (the rate of :meth:`log_layer`).
+    def map_due_frames(self, t_s: np.ndarray) -> list[int]:
+        """Which of F frames :meth:`log_states` would draw on the map (their places in ``t_s``), without
+        logging anything.
 
         Parameters
         ----------
-        t_s : float
-            Simulation time (s).
+        t_s : numpy.ndarray, shape (F,)
+            Simulation times (s) of the frames, in the order they would be logged.
 
         Returns
         -------
-        bool
-            True when a map frame is due (or time went backwards).
+        list of int
         """
-        return t_s >= self._next_map_t - _EPS or t_s < self._last_t - _EPS
+        next_t, last_t, due = self._next_map_t, self._last_t, []
+        for f, t in enumerate(np.asarray(t_s, dtype=float).reshape(-1).tolist()):
+            if t < last_t - _EPS:
+                next_t = -math.inf  # a new run on the same logger
+            last_t = t
+            if t >= next_t - _EPS:
+                due.append(f)
+                next_t = t + self.map_period_s
+        return due
 
     def state_due(self, t_s: float) -> bool:
         """Whether :meth:`log_state` at ``t_s`` would log anything (a caller can skip building the frame).
@@ -796,35 +802,91 @@ class FleetLogger:
         passed since the last map frame, the errors and distances when
         ``scalar_period_s`` has; other calls return after a comparison.
         """
+        self.log_states(np.array([float(t_s)]), np.array([int(step)]), np.asarray(positions_m, dtype=float)[None],
+                        np.asarray(headings_rad, dtype=float)[None], np.asarray(leader_m, dtype=float)[None],
+                        np.asarray(errors_m, dtype=float)[None],
+                        None if body_errors_m is None else np.asarray(body_errors_m, dtype=float)[None], link_state)
+
+    def log_states(
+        self,
+        t_s: np.ndarray,
+        steps: np.ndarray,
+        positions_m: np.ndarray,
+        headings_rad: np.ndarray,
+        leader_m: np.ndarray,
+        errors_m: np.ndarray,
+        body_errors_m: np.ndarray | None,
+        link_state: dict[str, str] | None,
+    ) -> None:
+        """Log ground truth at several plant steps (decimated): :meth:`log_state` for F frames at once.
+
+        The plots of all the frames due are computed and buffered in a few
+        array operations; map frames are drawn one by one.
+
+        Parameters
+        ----------
+        t_s : numpy.ndarray, shape (F,)
+            Simulation times (s), in the order of the steps.
+        steps : numpy.ndarray, shape (F,)
+            Plant steps.
+        positions_m : numpy.ndarray, shape (F, N, 2)
+            Vessel positions (see :meth:`log_state`).
+        headings_rad : numpy.ndarray, shape (F, N)
+            Headings.
+        leader_m : numpy.ndarray, shape (F, 2)
+            Leader positions.
+        errors_m : numpy.ndarray, shape (F, N, 2)
+            Earth-frame formation errors.
+        body_errors_m : numpy.ndarray, shape (F, N, 2), or None
+            The errors in each vessel's body frame.
+        link_state : dict[str, str] or None
+            State of each directed radio link during these frames.
+        """
         if not self.enabled:
             return
+        ts = np.asarray(t_s, dtype=float).reshape(-1)
+        if len(ts) > 1 and (ts[0] < self._last_t - _EPS or (np.diff(ts) < -_EPS).any()):
+            # time goes backwards in the batch (a new run on the same logger): frame by frame
+            for f in range(len(ts)):
+                self.log_states(ts[f:f + 1], steps[f:f + 1], positions_m[f:f + 1], headings_rad[f:f + 1],
+                                leader_m[f:f + 1], errors_m[f:f + 1],
+                                None if body_errors_m is None else body_errors_m[f:f + 1], link_state)
+            return
         with self._lock:
-            self.stats.states_in += 1
-            t = float(t_s)
-            if t < self._last_t - _EPS:
-                # time went backwards: a new run on the same logger
-                self._next_map_t = self._next_scalar_t = self._next_link_t = -math.inf
-                self._trail_piece += 1
-                self._trail = [[] for _ in self._trail]
-                self._pings.clear()
-                self._drops.clear()
-            self._last_t = t
-            do_map = t >= self._next_map_t - _EPS
-            do_scalar = t >= self._next_scalar_t - _EPS
-            if not (do_map or do_scalar):
+            self.stats.states_in += len(ts)
+            map_frames: list[int] = []
+            scalar_frames: list[int] = []
+            for f, t in enumerate(ts.tolist()):
+                if t < self._last_t - _EPS:
+                    # time went backwards: a new run on the same logger
+                    self._next_map_t = self._next_scalar_t = self._next_link_t = -math.inf
+                    self._trail_piece += 1
+                    self._trail = [[] for _ in self._trail]
+                    self._pings.clear()
+                    self._drops.clear()
+                self._last_t = t
+                if t >= self._next_map_t - _EPS:
+                    self._next_map_t = t + self.map_period_s
+                    map_frames.append(f)
+                if t >= self._next_scalar_t - _EPS:
+                    self._next_scalar_t = t + self.scalar_period_s
+                    scalar_frames.append(f)
+            if not (map_frames or scalar_frames):
                 return
-            self._step = int(step)
-            pos = np.asarray(positions_m, dtype=float).reshape(-1, 2)
-            self._last_pos = pos
-            self._last_leader = np.asarray(leader_m, dtype=float).reshape(2)
-            if do_map:
-                self._next_map_t = t + self.map_period_s
-                self._log_map(t, pos, np.asarray(headings_rad, dtype=float).reshape(-1), self._last_leader, link_state)
+            pos = np.asarray(positions_m, dtype=float).reshape(len(ts), -1, 2)
+            leader = np.asarray(leader_m, dtype=float).reshape(len(ts), 2)
+            for f in map_frames:
+                self._step = int(steps[f])
+                self._log_map(float(ts[f]), pos[f], np.asarray(headings_rad[f], dtype=float).reshape(-1), leader[f],
+                              link_state)
                 self.stats.map_frames += 1
-            if do_scalar:
-                self._next_scalar_t = t + self.scalar_period_s
-                self._log_scalars(t, pos, errors_m, body_errors_m)
-                self.stats.scalar_frames += 1
+            if scalar_frames:
+                rows = np.array(scalar_frames)
+                self._log_scalars(ts[rows], np.asarray(steps)[rows], pos[rows], np.asarray(errors_m, dtype=float)[rows],
+                                  None if body_errors_m is None else np.asarray(body_errors_m, dtype=float)[rows])
+                self.stats.scalar_frames += len(scalar_frames)
+            last = max(map_frames[-1] if map_frames else 0, scalar_frames[-1] if scalar_frames else 0)
+            self._step = int(steps[last])
             self._maybe_flush()
 
     def _where(self, v: int, pos: np.ndarray, leader: np.ndarray) -> np.ndarray | None:
@@ -881,7 +943,7 @@ class FleetLogger:
             return self._link_colors
         states: dict[tuple[int, int], str] = {}
         for key, state in (link_state or {}).items():
-            pair = _parse_link_key(key)
+            pair = parse_link_key(key)
             if pair is not None:
                 states[pair] = state
         if link_state:
@@ -905,26 +967,34 @@ class FleetLogger:
         drawn[drawn] = np.isfinite(pos[ia[drawn]]).all(axis=1) & np.isfinite(pos[ib[drawn]]).all(axis=1)
         ends = np.stack([pos[ia[drawn]], pos[ib[drawn]]], axis=1)  # (links drawn, 2 ends, xy)
         self._lines(E.LINKS, t, list(ends), [c for c, ok in zip(pair_colors, drawn.tolist()) if ok])
-        strips, colors = [], []
+        ends, colors = [], []
         for v, color in zip(self._leader_links, leader_colors):
             a, b = self._where(0, pos, leader), self._where(v, pos, leader)
             if a is None or b is None or math.hypot(b[0] - a[0], b[1] - a[1]) < 1e-6:
                 continue
-            strips.append(_arc(a, b, LEADER_LINK_BULGE))
+            ends.append((a, b))
             colors.append(color)
+        strips = list(_arcs(np.array([a for a, _ in ends]), np.array([b for _, b in ends]), LEADER_LINK_BULGE)) \
+            if ends else []
         self._lines(E.LEADER_LINKS, t, strips, colors)
 
     def _log_marks(self, t: float, pos: np.ndarray, leader: np.ndarray) -> None:
-        self._pings = [(tp, v) for tp, v in self._pings if t - tp < PING_LIFETIME_S and tp <= t + _EPS]
         # one ring per vessel, from its latest trigger: a vessel that samples every step at the
-        # start would otherwise draw dozens of concentric rings that read as a filled disk
+        # start would otherwise draw dozens of concentric rings that read as a filled disk. Triggers
+        # later than this frame wait for theirs (the fleet's viz process gets a trigger as it happens,
+        # the frames before it in batches)
         latest: dict[int, float] = {}
+        later = []
         for tp, v in self._pings:
-            latest[v] = max(tp, latest.get(v, -math.inf))
-        self._pings = [(tp, v) for v, tp in latest.items()]
+            if tp > t + _EPS:
+                later.append((tp, v))
+            elif t - tp < PING_LIFETIME_S:
+                latest[v] = max(tp, latest.get(v, -math.inf))
+        drawn = [(tp, v) for v, tp in latest.items()]
+        self._pings = drawn + later
         rings, colors = [], []
         r0, r1 = PING_RADIUS_M
-        for tp, v in self._pings:
+        for tp, v in drawn:
             c = self._where(v, pos, leader)
             if c is None:
                 continue
@@ -935,7 +1005,9 @@ class FleetLogger:
         self._lines(E.PINGS, t, rings, colors)
         self._drops = [(td, s, d) for td, s, d in self._drops if t - td < DROP_LIFETIME_S]
         crosses = []
-        for _, s, d in self._drops:
+        for td, s, d in self._drops:
+            if td > t + _EPS:
+                continue  # a later snapshot's drops (see the triggers above)
             a, b = self._where(s, pos, leader), self._where(d, pos, leader)
             if a is None or b is None:
                 continue
@@ -964,31 +1036,36 @@ class FleetLogger:
             self._trail_piece += 1
             self._trail = [pts[-1:] for pts in self._trail]
 
-    def _log_scalars(self, t: float, pos: np.ndarray, errors_m: np.ndarray, body_errors_m: np.ndarray | None) -> None:
-        err = np.asarray(errors_m, dtype=float).reshape(-1, 2)
-        norm = np.hypot(err[:, 0], err[:, 1])
+    def _log_scalars(self, t: np.ndarray, steps: np.ndarray, pos: np.ndarray, errors_m: np.ndarray,
+                     body_errors_m: np.ndarray | None) -> None:
+        """The plots of S frames: times and steps (S,), positions and errors (S, N, 2)."""
+        add = self.buffer.add_rows
+        err = errors_m.reshape(len(t), -1, 2)
+        norm = np.hypot(err[:, :, 0], err[:, :, 1])
+        bound = np.full((len(t), 1), ERROR_BOUND_M)
         if self.packed:
-            self._row(E.ERROR_NORM, "scalars", t, None, np.append(norm, ERROR_BOUND_M))
+            add(E.ERROR_NORM, "scalars", t, steps, np.concatenate([norm, bound], axis=1))
         else:
-            self._row(E.ERROR_NORM, "scalars", t, None, norm)
-            self._row(E.ERROR_REFERENCE, "scalars", t, None, [ERROR_BOUND_M])
+            add(E.ERROR_NORM, "scalars", t, steps, norm)
+            add(E.ERROR_REFERENCE, "scalars", t, steps, bound)
         if self.detail:
             with np.errstate(divide="ignore"):
-                self._row(E.ERROR_LOG, "scalars", t, None, np.log10(np.maximum(norm, 1e-6)))
+                add(E.ERROR_LOG, "scalars", t, steps, np.log10(np.maximum(norm, 1e-6)))
         if body_errors_m is not None and self.detail:
-            body = np.asarray(body_errors_m, dtype=float).reshape(-1, 2)
-            self._row(E.ERROR_SURGE, "scalars", t, None, body[:, 0].copy())
-            self._row(E.ERROR_SWAY, "scalars", t, None, body[:, 1].copy())
+            body = body_errors_m.reshape(len(t), -1, 2)
+            add(E.ERROR_SURGE, "scalars", t, steps, body[:, :, 0].copy())
+            add(E.ERROR_SWAY, "scalars", t, steps, body[:, :, 1].copy())
         if self._edges:
-            ia, ib, known = self._pairs_in(pos)
-            dist = np.full(len(ia), math.nan)
-            d = pos[ia[known]] - pos[ib[known]]
-            dist[known] = np.hypot(d[:, 0], d[:, 1])
+            ia, ib, known = self._pairs_in(pos[0])
+            dist = np.full((len(t), len(ia)), math.nan)
+            d = pos[:, ia[known]] - pos[:, ib[known]]
+            dist[:, known] = np.hypot(d[:, :, 0], d[:, :, 1])
+            desired = np.broadcast_to(self._desired_unique, (len(t), len(self._desired_unique)))
             if self.packed:
-                self._row(E.DISTANCE_ACTUAL, "scalars", t, None, np.concatenate([dist, self._desired_unique]))
+                add(E.DISTANCE_ACTUAL, "scalars", t, steps, np.concatenate([dist, desired], axis=1))
             else:
-                self._row(E.DISTANCE_ACTUAL, "scalars", t, None, dist)
-                self._row(E.DISTANCE_DESIRED, "scalars", t, None, self._desired_unique)
+                add(E.DISTANCE_ACTUAL, "scalars", t, steps, dist)
+                add(E.DISTANCE_DESIRED, "scalars", t, steps, desired)
 
     # ----------------------------------------------------------------- layers
 
@@ -1090,24 +1167,28 @@ class FleetLogger:
             return
         with self._lock:
             for key, n in dropped.items():
-                pair = _parse_link_key(key)
+                pair = parse_link_key(key)
                 if pair is not None and n > 0:
                     self._drops.append((float(t_s), pair[0], pair[1]))
                     self.stats.drops += int(n)
     # ---------------------------------------------------------- link stats
 
-    def log_link_stats(self, t_s: float, counters: dict[str, Any], *, step: int | None = None) -> None:
+    def log_link_stats(self, t_s: float, counters: Mapping[str, Any] | LinkSnapshot, *,
+                       step: int | None = None) -> None:
         """Log network statistics (at most every ``scalar_period_s``) and mark new drops on the map.
 
         Parameters
         ----------
         t_s : float
             Simulation time of the snapshot (s).
-        counters : dict
-            Cumulative counters ``{"links": {"i->j": {"sent": int,
-            "delivered": int, "dropped": {reason: int}, "bits_offered": int,
-            "bits_delivered": int, "latency_mean_s": float, "queue_max": int}},
-            "total": {...same keys...}}``. Missing keys are skipped.
+        counters : dict or LinkSnapshot
+            Cumulative counters, as the link emulator's ``counters()``
+            (``{"links": {"i->j": {"sent": int, "delivered": int, "dropped":
+            {reason: int}, "bits_offered": int, "bits_delivered": int,
+            "latency_mean_s": float, "queue_max": int}}, "total": {...same
+            keys...}}``; missing keys are skipped) or a
+            :class:`~usvfleet.viz.linkstats.LinkSnapshot` of them (the fleet's
+            wire form).
         step : int, optional
             Plant step; default: step of the latest state.
 
@@ -1122,84 +1203,135 @@ class FleetLogger:
         """
         if not self.enabled:
             return
+        snap = counters if isinstance(counters, LinkSnapshot) else LinkSnapshot.from_counters(t_s, counters)
+        if float(t_s) != snap.t_s:
+            snap = dataclasses.replace(snap, t_s=float(t_s))
+        self.log_link_snapshots([snap], [step])
+
+    def log_link_snapshots(self, snapshots: Sequence[LinkSnapshot], steps: Sequence[int | None]) -> None:
+        """Log several snapshots of the link counters, in time order (:meth:`log_link_stats` for each, the rows
+        of all of them in a few array operations).
+
+        Parameters
+        ----------
+        snapshots : sequence of LinkSnapshot
+            Cumulative counters, oldest first.
+        steps : sequence of int or None
+            The plant step of each (None: the step of the latest state).
+        """
+        if not self.enabled:
+            return
         with self._lock:
-            self.stats.link_in += 1
-            t = float(t_s)
-            if t < self._next_link_t - _EPS:
-                return
-            self._next_link_t = t + self.scalar_period_s
-            links: Mapping[str, Mapping[str, Any]] = counters.get("links", {}) or {}
-            known = set(self._link_order)
-            new_links = [k for k in links if k not in known]
-            reasons_before = len(self._drop_reasons)
-            for st in links.values():
-                for r in (st.get("dropped") or {}):
-                    if r not in self._drop_reasons:
-                        self._drop_reasons.append(r)
-            if new_links:
-                self._link_order.extend(new_links)
-                for k in new_links:
-                    pair = _parse_link_key(k)
-                    if pair is not None and pair[0] not in self._senders:
-                        self._senders.append(pair[0])
-                self._senders.sort()
-            if new_links or len(self._drop_reasons) != reasons_before:
-                self._style_links()
-            prev_t = 0.0 if self._prev_link_t is None else self._prev_link_t
-            dt = t - prev_t
-            order = self._link_order
-            # one pass over the snapshot: what every series below takes from it (no copy of it is kept)
-            empty: Mapping[str, Any] = {}
-            dropped = {k: (links.get(k, empty).get("dropped") or empty) for k in order}
-            drop_sum = {k: sum(d.values()) for k, d in dropped.items()}
-            rate_values = {k: tuple(float(links[k][f]) if k in links and f in links[k] else None
-                                    for f in _SENDER_RATE_FIELDS.values()) for k in order}
-            # new drops since the previous snapshot, for the map
-            new_drops = {k: int(n - self._prev_drop_sum.get(k, 0)) for k, n in drop_sum.items()
-                         if n > self._prev_drop_sum.get(k, 0)}
-            if new_drops:
-                self.log_drops(t, new_drops)
-            if order and dt > 0 and self.detail:
-                for f, path in enumerate(_SENDER_RATE_FIELDS):
-                    per_sender = dict.fromkeys(self._senders, 0.0)
-                    for key in order:
-                        pair, cur = _parse_link_key(key), rate_values[key][f]
-                        if pair is None or cur is None:
-                            continue
-                        prev = self._prev_rate_values.get(key)
-                        before = prev[f] if prev is not None and prev[f] is not None else 0.0
-                        per_sender[pair[0]] += (cur - before) / dt
-                    self._row(path, "scalars", t, step, [per_sender[s] for s in self._senders])
-            if order and self.detail:
-                queue = [float(links.get(k, empty).get("queue_max", links.get(k, empty).get("queue_depth", math.nan)))
-                         for k in order]
-                latency = []
-                for k in order:
-                    lat = links.get(k, empty).get("latency_mean_s")
-                    latency.append(math.nan if lat is None else 1000.0 * float(lat))
-                self._row(E.NET_QUEUE, "scalars", t, step, queue)
-                self._row(E.NET_LATENCY, "scalars", t, step, latency)
-                for r in self._drop_reasons:
-                    self._row(E.drops_path(r), "scalars", t, step, [float(sum(d.get(r, 0) for d in dropped.values()))])
-            total = counters.get("total") or {}
-            if total and self.packed:
-                self._log_totals_packed(t, step, total, dt)
-            elif total:
-                for field, name in _TOTAL_FIELDS.items():
-                    if field in total and dt > 0:
-                        r_ = (float(total[field]) - float(self._prev_total.get(field, 0.0))) / dt
-                        self._row(f"{E.NET_TOTAL}/{name}", "scalars", t, step, [r_])
-                total_dropped = total.get("dropped")
-                if isinstance(total_dropped, Mapping):
-                    self._row(f"{E.NET_TOTAL}/dropped", "scalars", t, step, [float(sum(total_dropped.values()))])
-                elif total_dropped is not None:
-                    self._row(f"{E.NET_TOTAL}/dropped", "scalars", t, step, [float(total_dropped)])
-            self._prev_drop_sum = {k: n for k, n in drop_sum.items() if k in links}
-            self._prev_rate_values = {k: v for k, v in rate_values.items() if k in links}
-            self._prev_total = {f: float(v) for f, v in total.items() if isinstance(v, (int, float))}
-            self._prev_link_t = t
-            self.stats.link_frames += 1
+            taken: list[tuple[LinkSnapshot, int]] = []
+            for snap, step in zip(snapshots, steps):
+                self.stats.link_in += 1
+                if snap.t_s < self._next_link_t - _EPS:
+                    continue
+                self._next_link_t = snap.t_s + self.scalar_period_s
+                if taken and snap.names is not taken[0][0].names:  # another set of links: its own block
+                    self._log_link_block(taken)
+                    taken = []
+                taken.append((snap, self._step if step is None else int(step)))
+            if taken:
+                self._log_link_block(taken)
             self._maybe_flush()
+
+    def _log_link_block(self, taken: list[tuple[LinkSnapshot, int]]) -> None:
+        """The rows of S snapshots of one set of links (see :meth:`log_link_stats`)."""
+        snaps = [snap for snap, _ in taken]
+        rows, reason_cols = self._link_rows(snaps[0])
+        n_snaps, n_links, order = len(snaps), len(self._link_order), self._link_order
+        t = np.array([snap.t_s for snap in snaps])
+        steps = np.array([step for _, step in taken], dtype=np.int64)
+        # the snapshots in this logger's order of links and reasons (links they lack: unknown, no drops)
+        values = np.full((n_snaps, n_links, len(COUNTER_COLUMNS)), math.nan)
+        values[:, rows] = np.stack([snap.values for snap in snaps])
+        dropped = np.zeros((n_snaps, n_links, len(self._drop_reasons)))
+        dropped[:, rows[:, None], np.asarray(reason_cols, dtype=np.intp)[None, :]] = np.stack([s.dropped for s in snaps])
+        present = np.zeros(n_links, dtype=bool)
+        present[rows] = True
+        drop_sum = np.where(present, dropped.sum(axis=2), 0.0)
+        prev_drop_sum = np.zeros((n_snaps, n_links))
+        prev_drop_sum[0, :len(self._prev_drop_sum)] = self._prev_drop_sum
+        prev_drop_sum[1:] = drop_sum[:-1]
+        new_drops = drop_sum - prev_drop_sum  # since the previous snapshot, for the map
+        for k in np.flatnonzero((new_drops > 0).any(axis=1)).tolist():
+            self.log_drops(float(t[k]), {order[j]: int(new_drops[k, j]) for j in np.flatnonzero(new_drops[k] > 0).tolist()})
+        dt = np.diff(t, prepend=0.0 if self._prev_link_t is None else self._prev_link_t)
+        rated = dt > 0  # rates need time between two snapshots
+        if n_links and self.detail:
+            before = np.zeros_like(values)
+            prev = self._prev_values
+            before[0, :len(prev)] = np.nan_to_num(prev, nan=0.0)  # a link not seen before starts from zero
+            before[1:] = np.nan_to_num(values[:-1], nan=0.0)
+            if rated.any():
+                with np.errstate(divide="ignore", invalid="ignore"):
+                    for path, name in _SENDER_RATE_FIELDS.items():
+                        c = LINK_COLUMN[name]
+                        rate = np.where(np.isnan(values[:, :, c]), 0.0, (values[:, :, c] - before[:, :, c]) / dt[:, None])
+                        per_sender = np.array([np.bincount(self._link_sender, weights=r, minlength=len(self._senders))
+                                               for r in rate[rated]])
+                        self.buffer.add_rows(path, "scalars", t[rated], steps[rated], per_sender)
+            self.buffer.add_rows(E.NET_QUEUE, "scalars", t, steps, values[:, :, LINK_COLUMN["queue_max"]])
+            self.buffer.add_rows(E.NET_LATENCY, "scalars", t, steps, 1000.0 * values[:, :, LINK_COLUMN["latency_mean_s"]])
+            per_reason = dropped.sum(axis=1)
+            for k, r in enumerate(self._drop_reasons):
+                self.buffer.add_rows(E.drops_path(r), "scalars", t, steps, per_reason[:, k:k + 1])
+        totals = [snap.totals for snap in snaps]
+        for k, (total, (snap, step)) in enumerate(zip(totals, taken)):
+            if total and self.packed:
+                self._log_totals_packed(snap.t_s, step, total, float(dt[k]))
+        if not self.packed:
+            self._log_totals(t, steps, dt, totals)
+        last = totals[-1]
+        self._prev_drop_sum = drop_sum[-1]
+        self._prev_values = values[-1]
+        self._prev_total = {f: float(v) for f, v in last.items() if isinstance(v, (int, float))}
+        self._prev_link_t = float(t[-1])
+        self.stats.link_frames += n_snaps
+
+    def _log_totals(self, t: np.ndarray, steps: np.ndarray, dt: np.ndarray, totals: list[Mapping[str, Any]]) -> None:
+        """The network totals of S snapshots: messages and bits per second, the cumulative drops."""
+        if not all(totals):
+            keep = [k for k, total in enumerate(totals) if total]  # snapshots without totals: no rows
+            if not keep:
+                return
+            t, steps, dt, totals = t[keep], steps[keep], dt[keep], [totals[k] for k in keep]
+        rated = dt > 0
+        for field, name in _TOTAL_FIELDS.items():
+            if all(field in total for total in totals) and rated.any():
+                cur = np.array([float(total[field]) for total in totals])
+                before = np.concatenate(([float(self._prev_total.get(field, 0.0))], cur[:-1]))
+                rates = (cur - before)[rated] / dt[rated]
+                self.buffer.add_rows(f"{E.NET_TOTAL}/{name}", "scalars", t[rated], steps[rated], rates[:, None])
+        dropped = [total.get("dropped") for total in totals]
+        if all(d is not None for d in dropped):
+            n = np.array([float(sum(d.values())) if isinstance(d, Mapping) else float(d) for d in dropped])
+            self.buffer.add_rows(f"{E.NET_TOTAL}/dropped", "scalars", t, steps, n[:, None])
+
+    def _link_rows(self, snap: LinkSnapshot) -> tuple[np.ndarray, list[int]]:
+        """Where the snapshot's links and drop reasons go in this logger's order; new ones are appended
+        (and the network plots styled again). Kept per link set: a run's snapshots share one."""
+        names = snap.names
+        if names is self._rows_of[0] and snap.reasons == self._rows_of[1]:
+            return self._rows_of[2], self._rows_of[3]
+        new_links = [(k, int(s)) for k, s in zip(names, snap.src.tolist()) if k not in self._link_pos]
+        new_reasons = [r for r in snap.reasons if r not in self._drop_reasons]
+        for k, sender in new_links:
+            self._link_pos[k] = len(self._link_order)
+            self._link_order.append(k)
+            if sender not in self._senders:
+                self._senders.append(sender)
+        self._senders.sort()
+        self._drop_reasons.extend(new_reasons)
+        if new_links or new_reasons:
+            senders = {s: k for k, s in enumerate(self._senders)}
+            self._link_sender = np.array([senders[parse_link_key(k)[0]] for k in self._link_order], dtype=np.intp)
+            self._style_links()
+        rows = np.array([self._link_pos[k] for k in names], dtype=np.intp)
+        reason_cols = [self._drop_reasons.index(r) for r in snap.reasons]
+        self._rows_of = (names, snap.reasons, rows, reason_cols)
+        return rows, reason_cols
 
     def _log_totals_packed(self, t: float, step: int | None, total: Mapping[str, Any], dt: float) -> None:
         """Messages sent and delivered per second and the cumulative drops, as one entity (live stream)."""
@@ -1227,7 +1359,7 @@ class FleetLogger:
                 rr.SeriesLines(names=[f"{w} delivered" for w in who], colors=colors, widths=[1.0]), static=True)
         link_colors = []
         for k in self._link_order:
-            pair = _parse_link_key(k)
+            pair = parse_link_key(k)
             link_colors.append(P.vessel_color(pair[0]) if pair and pair[0] > 0 else P.LEADER_PATH)
         for path in (E.NET_QUEUE, E.NET_LATENCY):
             rec.log(path, rr.SeriesLines(names=list(self._link_order), colors=link_colors), static=True)

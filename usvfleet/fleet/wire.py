@@ -88,9 +88,12 @@ radio/tx/<i>       codec bytes                  the index pair (2 bytes), or a c
                                                 (``n_steps``: none)
 stats/trigger/<i>  ``<Qdii``                    k, t, index x, index y (raw strategy: 0, 0)
 stats/clock        JSON                         ``{"phase": "start" | "stop", "steps": ...}`` (the plant)
-stats/link         JSON                         ``{"t_s", "counters": {"links": {"i->j": {...}}, "total": {...}},
-                                                "link_state": {"i->j": state}}`` (the link emulator, while a
-                                                viewer is in the run; checked by :func:`unpack_link_stats`)
+stats/link         ``<QdHBB`` + records         k, t, links, counters per link, drop reasons; per link
+                                                ``<HHB`` sender, receiver, state (:data:`LINK_STATES`), the
+                                                cumulative counters of the viewer's plots as ``<f8``
+                                                (``COUNTER_COLUMNS``, then the drops in ``DROP_REASONS``
+                                                order) (the link emulator, while a viewer is in the run;
+                                                checked by :func:`unpack_link_stats`)
 stats/link/total   JSON                         ``{"t_s", "total": {...}}`` (the link emulator, every 0.5 s of
                                                 wall time, for the launcher's progress line; checked by
                                                 :func:`unpack_link_total`)
@@ -111,13 +114,18 @@ tick as it comes with the transmissions that have arrived.
 
 from __future__ import annotations
 
+import functools
 import json
 import math
 import struct
 from dataclasses import dataclass
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
+
+from usvfleet.netem.delivery import COUNTER_COLUMNS, DROP_REASONS
+from usvfleet.viz.linkstats import LinkSnapshot
 
 STOP_STEP = (1 << 64) - 1
 
@@ -244,6 +252,47 @@ def split_frames(payload: bytes, n: int) -> list[bytes]:
     return [payload[o : o + size] for o in range(0, len(payload), size)]
 
 
+@dataclass(frozen=True, slots=True)
+class Frames:
+    """The ticks of one ``truth/frame`` message, in columns (what the viewer draws of them)."""
+
+    k: np.ndarray  # (F,) steps
+    t_s: np.ndarray  # (F,) simulation times (s)
+    leader_xy: np.ndarray  # (F, 2) leader positions (m)
+    xy: np.ndarray  # (F, N, 2) true positions (m)
+    psi: np.ndarray  # (F, N) true headings (rad)
+
+
+def unpack_frames(payload: bytes, n: int) -> Frames | None:
+    """The ticks of a ``truth/frame`` message of a fleet of ``n`` vessels, decoded together; None for the stop
+    tick (the end of the run).
+
+    Raises
+    ------
+    WireError
+        If the payload is not a whole number of ticks of ``n`` vessels (:func:`split_frames`), or a tick has
+        a step of the end or a time that is not finite.
+    """
+    size = tick_size(n)
+    if len(payload) == TICK_HEAD.size and tick_step(payload) == STOP_STEP:
+        return None
+    if not payload or len(payload) % size:
+        raise WireError(f"frame message of {len(payload)} bytes for ticks of {size}")
+    rec = np.frombuffer(payload, dtype=_frame_record(n))
+    k, t = rec["k"], rec["t"]
+    if (k == STOP_STEP).any() or not np.isfinite(t).all():
+        raise WireError("a frame of the end of the run or at a time that is not finite")
+    body = rec["body"]
+    pose = body[:, 2 : 2 + 3 * n].reshape(len(rec), n, 3)
+    return Frames(k.astype(np.int64), t.copy(), body[:, 0:2].copy(), pose[:, :, :2].copy(), pose[:, :, 2].copy())
+
+
+@functools.lru_cache(maxsize=8)
+def _frame_record(n: int) -> np.dtype:
+    """One tick of ``n`` vessels as a record (header fields, then the float64 body of :func:`pack_tick`)."""
+    return np.dtype([("k", "<u8"), ("t", "<f8"), ("tx", "<u4"), ("body", "<f8", (2 + 6 * n,))])
+
+
 def pack_step(k: int, t_s: float, u: float, v: float, r: float, psi: float,
               deliveries: list[tuple[int, bytes]], sensed: bytes | None = None) -> bytes:
     """Bytes of ``step/<i>``: on-board data, the vessel's relative measurement of the step if the plant
@@ -319,35 +368,76 @@ def _check_counters(key: str, name: str, entry: object) -> None:
         raise WireError(f"{key}: {name!r} dropped: counts by reason expected")
 
 
-def unpack_link_stats(payload: bytes) -> tuple[float, dict[str, Any], dict[str, str] | None]:
-    """``(t_s, counters, link_state)`` of a ``stats/link`` message, checked to have the link emulator's shape.
+#: ``stats/link``'s header: step, simulation time (s), links, counter columns, drop reasons
+LINK_STATS_HEAD = struct.Struct("<QdHBB")
+#: the link states a ``stats/link`` record can carry, by code
+LINK_STATES: tuple[str, ...] = ("delivering", "lossy", "down", "partitioned")
+_STATE_CODE = {s: k for k, s in enumerate(LINK_STATES)}
 
-    ``counters`` holds ``links`` (``"i->j"`` -> counters) and ``total``: every
-    field a finite number or null, ``dropped`` a map of reason -> count (a
-    count in ``total``). ``link_state`` maps ``"i->j"`` to a state, or is None.
+
+def _link_record(columns: int, reasons: int) -> np.dtype:
+    """One link's record in ``stats/link``: sender, receiver, state code, counters, drops by reason."""
+    return np.dtype([("src", "<u2"), ("dst", "<u2"), ("state", "u1"), ("values", "<f8", (columns,)),
+                     ("dropped", "<f8", (reasons,))])
+
+
+_LINK_RECORD = _link_record(len(COUNTER_COLUMNS), len(DROP_REASONS))
+
+
+def pack_link_stats(k: int, t_s: float, rows: Sequence[Sequence[float]], states: Sequence[str]) -> bytes:
+    """A ``stats/link`` message: the link emulator's :meth:`~usvfleet.netem.LinkEmulator.counter_rows`
+    and each link's state (its :meth:`~usvfleet.netem.LinkEmulator.link_state`, in the same order)."""
+    rec = np.zeros(len(rows), dtype=_LINK_RECORD)
+    if len(rows):
+        a = np.asarray(rows, dtype=np.float64)
+        c = len(COUNTER_COLUMNS)
+        rec["src"], rec["dst"] = a[:, 0], a[:, 1]
+        rec["state"] = [_STATE_CODE.get(st, 255) for st in states]
+        rec["values"], rec["dropped"] = a[:, 2:2 + c], a[:, 2 + c:]
+    return LINK_STATS_HEAD.pack(k, t_s, len(rows), len(COUNTER_COLUMNS), len(DROP_REASONS)) + rec.tobytes()
+
+
+def unpack_link_stats(payload: bytes, n: int) -> tuple[int, LinkSnapshot]:
+    """``(step, snapshot)`` of a ``stats/link`` message, checked to be the link emulator's counters of a fleet of
+    ``n`` vessels.
+
+    Every link is a sender in ``0..n`` to another vessel in ``1..n``, at most once; every counter and
+    drop a finite number >= 0 (the mean latency may be NaN: none delivered yet); every state one of
+    :data:`LINK_STATES`.
 
     Raises
     ------
     WireError
-        On anything else: its receiver (the viz process) counts it and drops it whole.
+        On anything else (another layout, a truncated or padded message): its receiver (the viz process)
+        counts it and drops it whole.
     """
-    try:
-        d = json.loads(payload)
-    except (ValueError, RecursionError) as err:
-        raise WireError(f"stats/link: not JSON ({type(err).__name__})") from None
-    if not isinstance(d, dict) or not _finite_number(d.get("t_s")) or not isinstance(d.get("counters"), dict):
-        raise WireError("stats/link: not an object with a finite t_s and counters")
-    counters = d["counters"]
-    links, total = counters.get("links", {}), counters.get("total", {})
-    if not isinstance(links, dict) or not isinstance(total, dict):
-        raise WireError("stats/link: links and total must be objects")
-    for name, entry in [*links.items(), ("total", total)]:
-        _check_counters("stats/link", name, entry)
-    states = d.get("link_state") or None
-    if states is not None and not (isinstance(states, dict)
-                                   and all(isinstance(k, str) and isinstance(v, str) for k, v in states.items())):
-        raise WireError("stats/link: link_state must map links to states")
-    return float(d["t_s"]), counters, states
+    if len(payload) < LINK_STATS_HEAD.size:
+        raise WireError(f"stats/link: {len(payload)} bytes, shorter than its header")
+    k, t_s, links, columns, reasons = LINK_STATS_HEAD.unpack_from(payload)
+    if (columns, reasons) != (len(COUNTER_COLUMNS), len(DROP_REASONS)):
+        raise WireError(f"stats/link: {columns} counters and {reasons} drop reasons per link, "
+                        f"not {len(COUNTER_COLUMNS)} and {len(DROP_REASONS)}")
+    if len(payload) != LINK_STATS_HEAD.size + links * _LINK_RECORD.itemsize:
+        raise WireError(f"stats/link: {len(payload)} bytes for {links} links")
+    if not math.isfinite(t_s) or k == STOP_STEP:
+        raise WireError(f"stats/link: step {k} at t = {t_s}")
+    rec = np.frombuffer(payload, dtype=_LINK_RECORD, offset=LINK_STATS_HEAD.size)
+    src, dst = rec["src"].astype(np.int64), rec["dst"].astype(np.int64)
+    if links and not ((src <= n).all() and (dst >= 1).all() and (dst <= n).all() and (src != dst).all()):
+        raise WireError(f"stats/link: a link that is not between two of the {n} vessels or the leader")
+    if len(np.unique(src * (n + 1) + dst)) != links:
+        raise WireError("stats/link: a link twice")
+    if (rec["state"] >= len(LINK_STATES)).any():
+        raise WireError("stats/link: an unknown link state")
+    values, dropped = rec["values"], rec["dropped"]
+    latency = values[:, COUNTER_COLUMNS.index("latency_mean_s")]
+    others = np.delete(values, COUNTER_COLUMNS.index("latency_mean_s"), axis=1)
+    with np.errstate(invalid="ignore"):
+        if not (np.isfinite(others).all() and np.isfinite(dropped).all() and (others >= 0).all()
+                and (dropped >= 0).all() and not np.isinf(latency).any() and not (latency < 0).any()):
+            raise WireError("stats/link: a counter that is not a finite number >= 0")
+    states = tuple(LINK_STATES[c] for c in rec["state"].tolist())
+    return int(k), LinkSnapshot(float(t_s), src, dst, values.copy(), dropped.copy(), DROP_REASONS, states)
 
 
 def unpack_link_total(payload: bytes) -> tuple[float, dict[str, Any]]:

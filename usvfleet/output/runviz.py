@@ -18,6 +18,7 @@ from usvfleet.config import defaults
 from usvfleet.config.builder import environment_params, leader_path
 from usvfleet.config.scenario import FleetParams, Scenario, resolve
 from usvfleet.viz.cli import ViewerOptions
+from usvfleet.viz.linkstats import LinkSnapshot
 from usvfleet.viz import palette
 from usvfleet.viz.logger import FleetLogger
 from usvfleet.viz.reader import optimize_recording
@@ -71,6 +72,15 @@ class RunViz:
                 plot_window_s=float(defaults.get("viz.live_window_s")),
             )
         self.loggers = [lg for lg in (self.log, self.live_log) if lg is not None and lg.enabled]
+        # state() keeps the frames due (at the plant's rule: every viz.scalar_period_s of simulation time,
+        # or the shortest period of the loggers if less) and logs them viz.frames_per_message at a time
+        periods = [min(lg.map_period_s, lg.scalar_period_s) for lg in self.loggers]
+        self.frame_period_s = min([float(defaults.get("viz.scalar_period_s")), *periods])
+        self.frames_per_batch = max(1, int(defaults.get("viz.frames_per_message")))
+        self._next_frame_t = -math.inf
+        self._last_frame_t = -math.inf
+        self._pending: list[tuple[int, float, np.ndarray, np.ndarray, np.ndarray]] = []
+        self._pending_link_state: dict[str, str] | None = None
         self.link_stats_period_s = float(defaults.get("viz.link_stats_period_s"))
         self.offsets = np.array([vp.offset_m for vp in self.fp.vessels])
         self.last_trigger: dict[int, float] = {}
@@ -122,27 +132,55 @@ class RunViz:
         return None
 
     def state_due(self, t_s: float) -> bool:
-        """Whether a logger would take a state frame at ``t_s`` (skip building it otherwise)."""
-        return any(lg.state_due(t_s) for lg in self.loggers)
+        """Whether :meth:`state` takes a frame at ``t_s`` (the caller can skip building it otherwise)."""
+        return bool(self.loggers) and (t_s >= self._next_frame_t - 1e-9 or t_s < self._last_frame_t - 1e-9)
 
     def flush(self) -> None:
         """Send what the recording file's logger buffered (a checkpoint; the live stream keeps its own pace)."""
+        self._log_pending()
         self.log.flush()
 
     def state(self, k: int, t_s: float, positions_m: np.ndarray, headings_rad: np.ndarray,
               leader_xy: tuple[float, float], link_state: dict[str, str] | None = None) -> None:
-        """Ground truth at step ``k`` (throttled by the logger)."""
-        err = positions_m - self.offsets - np.asarray(leader_xy)[None, :]
+        """Ground truth at step ``k``, if due (:meth:`state_due`); logged with the next few frames (at most
+        ``viz.frames_per_message`` together, of one link state), or at :meth:`flush` and :meth:`close`."""
+        t = float(t_s)
+        if not self.state_due(t):
+            return
+        if self._pending and (t < self._last_frame_t - 1e-9 or link_state != self._pending_link_state):
+            self._log_pending()
+        self._next_frame_t, self._last_frame_t = t + self.frame_period_s, t
+        # copies: a caller's arrays (the plant's own) change at its next step
+        self._pending.append((int(k), t, np.array(positions_m, dtype=float), np.array(headings_rad, dtype=float),
+                              np.array(leader_xy, dtype=float)))
+        self._pending_link_state = link_state
+        if len(self._pending) >= self.frames_per_batch:
+            self._log_pending()
+
+    def _log_pending(self) -> None:
+        if self._pending:
+            ks, ts, xy, psi, leader = zip(*self._pending)
+            self._pending = []
+            self.states(np.array(ks), np.array(ts), np.stack(xy), np.stack(psi), np.stack(leader),
+                        self._pending_link_state)
+
+    def states(self, ks: np.ndarray, ts: np.ndarray, positions_m: np.ndarray, headings_rad: np.ndarray,
+               leader_xy: np.ndarray, link_state: dict[str, str] | None = None) -> None:
+        """Ground truth at F steps in time order, at once: ``ks``, ``ts`` (F,), ``positions_m`` (F, N, 2),
+        ``headings_rad`` (F, N), ``leader_xy`` (F, 2) (throttled by the logger)."""
+        err = positions_m - self.offsets[None, :, :] - leader_xy[:, None, :]
         c, s = np.cos(headings_rad), np.sin(headings_rad)
-        body = np.stack([c * err[:, 0] + s * err[:, 1], -s * err[:, 0] + c * err[:, 1]], axis=1)
+        body = np.stack([c * err[:, :, 0] + s * err[:, :, 1], -s * err[:, :, 0] + c * err[:, :, 1]], axis=2)
         for lg in self.loggers:
-            if self.current.active and lg.map_due(t_s):
-                # uniform in space: the same arrow on a lattice over the map, as long as the drift in
-                # viz.current_arrow_s (the plant's current at this time, as the vessels feel it)
-                vec = self.current_arrow_s * np.asarray(self.current.velocity(t_s), dtype=float)
-                lg.log_layer(CURRENT_LAYER, t_s, origins_m=self.current_origins,
-                             vectors_m=np.repeat(vec[None, :], len(self.current_origins), axis=0), step=k)
-            lg.log_state(t_s, k, positions_m, headings_rad, leader_xy, err, body, link_state)
+            if self.current.active:
+                for f in lg.map_due_frames(ts):
+                    # uniform in space: the same arrow on a lattice over the map, as long as the drift in
+                    # viz.current_arrow_s (the plant's current at this time, as the vessels feel it)
+                    vec = self.current_arrow_s * np.asarray(self.current.velocity(float(ts[f])), dtype=float)
+                    lg.log_layer(CURRENT_LAYER, float(ts[f]), origins_m=self.current_origins,
+                                 vectors_m=np.repeat(vec[None, :], len(self.current_origins), axis=0),
+                                 step=int(ks[f]))
+            lg.log_states(ts, ks, positions_m, headings_rad, leader_xy, err, body, link_state)
 
     def trigger(self, t_s: float, vessel_id: int, index_xy: tuple[int, int] | None, step: int | None = None) -> None:
         prev = self.last_trigger.get(vessel_id)
@@ -157,9 +195,17 @@ class RunViz:
             return True
         return False
 
-    def link_stats(self, t_s: float, counters: dict[str, Any], step: int | None = None) -> None:
+    def link_stats(self, t_s: float, counters: dict[str, Any] | LinkSnapshot, step: int | None = None) -> None:
+        """The link emulator's cumulative counters (its ``counters()`` or a :class:`LinkSnapshot`)."""
+        if not isinstance(counters, LinkSnapshot):  # once for every logger
+            counters = LinkSnapshot.from_counters(t_s, counters)
         for lg in self.loggers:
             lg.log_link_stats(t_s, counters, step=step)
+
+    def link_snapshots(self, snapshots: list[LinkSnapshot], steps: list[int | None]) -> None:
+        """Several snapshots of the link counters at once, oldest first (the fleet's viz process)."""
+        for lg in self.loggers:
+            lg.log_link_snapshots(snapshots, steps)
 
     def event(self, t_s: float, text: str, level: str = "INFO", step: int | None = None) -> None:
         for lg in self.loggers:
@@ -178,6 +224,7 @@ class RunViz:
         to about one per entity (a paper fleet run: 2,497 -> 185 chunks in
         about 1 s), so that it loads fast. A failed compaction keeps the file.
         """
+        self._log_pending()
         if self.live_log is not None and self.live_rec is not None:
             self.live_log.flush()
             close_recording(self.live_rec)

@@ -55,6 +55,7 @@ from usvfleet.fleet.wire import (
     STOP_STEP,
     TICK_HEAD,
     WireError,
+    pack_link_stats,
     pack_step,
     sender_of,
     tick_step,
@@ -106,8 +107,8 @@ class LinkProcess:
         fp.subscribe(fp.keys.truth("tick"), "tick")
         self._queryable = fp.session.declare_queryable(fp.keys.control_net, self._on_control, complete=True)
         # the statistics at the viewer's rate (viz.link_stats_period_s of simulation time) while a viewer is
-        # in the run (each costs about 0.1 ms to build and as much to check at its receiver: counters of every
-        # link, their state, JSON); only the totals every 0.5 s of wall time, for the launcher's progress line
+        # in the run (the counters its plots take, in binary: see wire.pack_link_stats); only the totals
+        # every 0.5 s of wall time, for the launcher's progress line
         self.viewer = threading.Event()
         fp.watch("viz", lambda alive: self.viewer.set() if alive else self.viewer.clear())
 
@@ -321,8 +322,7 @@ class LinkProcess:
             self.fate_log.append(self.model.fate_rows())
         if self.viewer.is_set() and t + 1e-9 >= self.next_stats_t:
             self.next_stats_t = t + self.stats_period_s
-            self.pub_stats.put(json.dumps({"t_s": t, "counters": self.model.counters(),
-                                           "link_state": _link_state(self.model)}).encode())
+            self.pub_stats.put(pack_link_stats(k, t, self.model.counter_rows(), list(self.model.link_state().values())))
         now = time.perf_counter()
         if now - self.last_stats > 0.5:
             self.last_stats = now
@@ -333,11 +333,6 @@ class LinkProcess:
         self.pub_step[0].put(LEADER_STEP.pack(STOP_STEP, t))
         for i in range(1, self.n + 1):
             self.pub_step[i].put(pack_step(STOP_STEP, t, 0.0, 0.0, 0.0, 0.0, []))
-
-
-def _link_state(model) -> dict[str, str]:
-    fn = getattr(model, "link_state", None)
-    return fn() if fn is not None else {}
 
 
 if __name__ == "__main__":

@@ -11,10 +11,12 @@ announces itself once its recording is open, so that the recording begins at
 t = 0) but never for its work: Zenoh's network thread only queues samples. The
 main loop logs every frame and every trigger and event, in order, a batch per
 wake-up (at least ``viz.batch_s`` of wall time between two); a backlog is
-caught up after the run ends (the launcher waits for it). Of the frames, only
-those the logger wants are decoded (``viz.map_period_s``: 5 Hz map,
-``viz.scalar_period_s``: 20 Hz plots, in simulation time); rows go to Rerun in
-columns (:mod:`usvfleet.viz.columns`).
+caught up after the run ends (the launcher waits for it). The frames of a
+message are decoded and logged together, the plots of all of them in a few
+array operations (the logger decimates: ``viz.map_period_s``: 5 Hz map,
+``viz.scalar_period_s``: 20 Hz plots, in simulation time); link statistics
+come in binary (:func:`usvfleet.fleet.wire.unpack_link_stats`); rows go to
+Rerun in columns (:mod:`usvfleet.viz.columns`).
 The process runs at a lower CPU priority (``viz.nice``) so that it never takes
 a core from the clock.
 """
@@ -29,11 +31,13 @@ import queue
 import struct
 from pathlib import Path
 
+import numpy as np
+
 from usvfleet.config import defaults
 from usvfleet.fleet.node import FleetProcess, add_process_args, run_main
-from usvfleet.fleet.wire import (STOP_STEP, TICK_HEAD, TRIGGER, WireError, sender_of, split_frames,
-                                 unpack_link_stats, unpack_tick)
+from usvfleet.fleet.wire import TRIGGER, Frames, WireError, sender_of, unpack_frames, unpack_link_stats
 from usvfleet.output.checkpoint import Periodic
+from usvfleet.viz.linkstats import LinkSnapshot
 from usvfleet.viz.cli import ViewerOptions, add_viewer_args
 
 
@@ -68,8 +72,7 @@ def main(argv: list[str] | None = None) -> int:
         fp.subscribe(fp.keys.stats("link"), "link", polled=True)
         fp.subscribe(fp.keys.events, "event", polled=True)
         fp.announce()
-        done = False
-        link_state: dict[str, str] | None = None
+        intake = _Intake(viz, fp)
         # the recording reaches the file at least every viz.checkpoint_s. Every flush is one chunk per
         # entity (about 0.1 ms each, most of it in Rerun's native call): with a live viewer, whose stream
         # costs its own share, the file is flushed no more often than the live period (viz.live_flush_s).
@@ -79,7 +82,7 @@ def main(argv: list[str] | None = None) -> int:
         batch_s = float(defaults.get("viz.batch_s"))
         checkpoint = Periodic(max(float(defaults.get("viz.checkpoint_s")),
                                   float(defaults.get("viz.live_flush_s")) if live else 0.0))
-        while not done and not fp.stop.is_set():
+        while not intake.done and not fp.stop.is_set():
             if checkpoint.due():
                 viz.flush()
             frames = [fp.inbox.get()]
@@ -92,10 +95,8 @@ def main(argv: list[str] | None = None) -> int:
                 except queue.Empty:
                     break
             # what came on the other subscriptions since the last wake-up, then the frames
-            for item in fp.inbox.poll() + frames:
-                link_state, done = _take(viz, fp, item, link_state, done)
-        for item in fp.inbox.poll():  # triggers, statistics and events that came with the last frame
-            link_state, done = _take(viz, fp, item, link_state, done)
+            intake.take(fp.inbox.poll() + frames)
+        intake.take(fp.inbox.poll())  # triggers, statistics and events that came with the last frame
         fp.mark_clock("stop")
         st = viz.log.stats
         print(f"viz: {st.states_in} truth frames in, {st.map_frames} map and {st.scalar_frames} scalar frames logged, "
@@ -113,11 +114,54 @@ def main(argv: list[str] | None = None) -> int:
         fp.close()
 
 
-def _take(viz, fp: FleetProcess, item, link_state: dict[str, str] | None,
-          done: bool) -> tuple[dict[str, str] | None, bool]:
-    """Log one sample; returns the link states to draw on the next map frame and whether the run is over."""
-    kind, key, payload, _ = item
-    try:
+class _Intake:
+    """What the viz process makes of its samples: it logs each, and gives every map frame the link states of
+    its own time.
+
+    Triggers, link statistics and events come as they happen, the frames in batches
+    (``viz.frames_per_message``) and so behind them: a frame takes the latest link-state snapshot not later
+    than itself, not simply the latest one received.
+    """
+
+    def __init__(self, viz, fp: FleetProcess) -> None:
+        self.viz, self.fp = viz, fp
+        self.done = False  # the plant's end of the run came
+        self.link_states: list[tuple[float, dict[str, str] | None]] = []  # (t_s, states) still to be drawn, in order
+
+    def take(self, items: list) -> None:
+        """Log one wake-up's samples: triggers and events in order, then the link statistics together, then
+        every frame together (the logger draws what happened by the time of each frame)."""
+        frames: list[Frames] = []
+        snapshots: list[tuple[int, LinkSnapshot]] = []
+        for kind, key, payload, _ in items:
+            try:
+                if kind == "tick":
+                    if not self.done:
+                        batch = unpack_frames(payload, self.fp.params.n)  # several per message
+                        self.done = batch is None
+                        if batch is not None:
+                            frames.append(batch)
+                elif kind == "link":
+                    k, snapshot = unpack_link_stats(payload, self.fp.params.n)
+                    last_t = snapshots[-1][1].t_s if snapshots else self.link_states[-1][0] if self.link_states else None
+                    if last_t is not None and snapshot.t_s < last_t:
+                        raise ValueError(f"link statistics of t = {snapshot.t_s} s after those of {last_t} s")
+                    snapshots.append((k, snapshot))
+                else:
+                    self._take(kind, key, payload)
+            except (struct.error, ValueError, KeyError, TypeError, RecursionError, WireError) as err:
+                self._malformed(kind, err)
+        if snapshots:
+            self.link_states.extend((snap.t_s, snap.link_state) for _, snap in snapshots)
+            self.viz.link_snapshots([snap for _, snap in snapshots], [k for k, _ in snapshots])
+        if frames:
+            try:
+                self._log_frames(frames)
+            except (ValueError, WireError) as err:
+                self._malformed("tick", err)
+
+    def _take(self, kind: str, key: str, payload: bytes) -> None:
+        viz = self.viz
         if kind == "trigger":
             k, t, ix, iy = TRIGGER.unpack(payload)
             if not math.isfinite(t):
@@ -125,30 +169,32 @@ def _take(viz, fp: FleetProcess, item, link_state: dict[str, str] | None,
             vid = sender_of(key)
             if vid is not None:
                 viz.trigger(t, vid, (ix, iy), step=k)
-        elif kind == "link":
-            t_s, counters, link_state = unpack_link_stats(payload)
-            viz.link_stats(t_s, counters)
         elif kind == "event":
             d = json.loads(payload)
             t_s = float(d["t_s"])
             if not math.isfinite(t_s):
                 raise ValueError(f"event at t = {t_s}")
             viz.event(t_s, str(d["text"]), str(d.get("level", "INFO")))
-        elif kind == "tick" and not done:  # every frame: the plant already sends only the due ones
-            for frame in split_frames(payload, fp.params.n):  # several per message (viz.frames_per_message)
-                k, t, _tx = TICK_HEAD.unpack_from(frame)
-                if k == STOP_STEP:
-                    return link_state, True
-                if not math.isfinite(t):
-                    raise ValueError(f"frame at t = {t}")
-                if viz.state_due(float(t)):  # decimated: otherwise not decoded at all
-                    tick = unpack_tick(frame, fp.params.n)
-                    viz.state(int(k), float(t), tick.xy.copy(), tick.psi.copy(), tick.leader_xy, link_state)
-    except (struct.error, ValueError, KeyError, TypeError, RecursionError, WireError) as err:
-        fp.counters.malformed += 1
-        if fp.counters.malformed <= 3:
+
+    def _log_frames(self, batches: list[Frames]) -> None:
+        k = np.concatenate([b.k for b in batches])
+        t = np.concatenate([b.t_s for b in batches])
+        xy = np.concatenate([b.xy for b in batches])
+        psi = np.concatenate([b.psi for b in batches])
+        leader = np.concatenate([b.leader_xy for b in batches])
+        # the snapshot of each frame (-1: before the first); frames of one snapshot are logged together
+        which = np.searchsorted([ts for ts, _ in self.link_states], t + 1e-9, side="right") - 1
+        starts = np.flatnonzero(np.r_[True, which[1:] != which[:-1]]).tolist() + [len(t)]
+        for a, b in zip(starts[:-1], starts[1:]):
+            states = self.link_states[which[a]][1] if which[a] >= 0 else None
+            self.viz.states(k[a:b], t[a:b], xy[a:b], psi[a:b], leader[a:b], states)
+        if which[-1] > 0:
+            del self.link_states[:which[-1]]  # the frames to come are not earlier than these
+
+    def _malformed(self, kind: str, err: Exception) -> None:
+        self.fp.counters.malformed += 1
+        if self.fp.counters.malformed <= 3:
             print(f"viz: dropped a malformed {kind} sample: {err!r}", flush=True)
-    return link_state, done
 
 
 if __name__ == "__main__":
