@@ -94,6 +94,9 @@ def describe(name: str, s: dict) -> str:
     startup = s["wall_s"] - (s.get("plant_wall_s") or 0.0)
     top = sorted(((p["cpu_clock_s"] or 0.0, n) for n, p in s["processes"].items() if n != "fleet"), reverse=True)[:4]
     heavy = ", ".join(f"{n} {1e3 * c / f['steps']:.2f}" for c, n in top)
+    viz = s["processes"].get("viz")
+    if viz is not None:  # the process the viz ratio is about, wherever it ranks
+        heavy += f"; viz process {1e3 * (viz['cpu_clock_s'] or 0.0) / f['steps']:.3f}"
     return (f"  {name:<26} {s['realtime_factor']:6.2f}x real time  CPU/step {f['cpu_clock_per_step_ms']:5.2f} ms  "
             f"deliveries/step {f['deliveries_per_step']:5.2f}  start-up+shutdown {startup:4.1f} s\n"
             f"  {'':<26} heaviest (ms/step): {heavy}")

@@ -70,7 +70,8 @@ def _trigger_schedule(seed: int = 7) -> list[tuple[float, int, float | None, tup
     return out
 
 
-def log_synthetic_run(rec: rr.RecordingStream, *, link_stats: bool = True, **logger_kwargs: object) -> SyntheticRun:
+def log_synthetic_run(rec: rr.RecordingStream, *, link_stats: bool = True, batch: int = 1,
+                      **logger_kwargs: object) -> SyntheticRun:
     """Log a 5-vessel, 20 s run at a 10 ms step with a known number of triggers.
 
     Parameters
@@ -79,6 +80,10 @@ def log_synthetic_run(rec: rr.RecordingStream, *, link_stats: bool = True, **log
         Destination.
     link_stats : bool
         Also log link statistics every 0.1 s.
+    batch : int
+        Log the states this many at a time (:meth:`FleetLogger.log_states`), the triggers as they come
+        (so before the frames of the batch that precede them), the link statistics after the frames
+        before them.
     **logger_kwargs
         Passed to :class:`FleetLogger` (e.g. the live stream's ``detail=False, packed=True``).
 
@@ -92,6 +97,7 @@ def log_synthetic_run(rec: rr.RecordingStream, *, link_stats: bool = True, **log
     lg.log_setup(IDS, OFFSETS, EDGES, IDS, np.c_[tt, 5 * np.sin(0.1 * tt)], {"1-2": math.sqrt(50)}, "synthetic")
     lg.log_event(0.0, "start", "INFO")
     off = np.array([OFFSETS[v] for v in IDS])
+    pending: list[tuple] = []
     init = np.array([[4.8, 5.8], [-1.1, 6.0], [5.0, 0.0], [-4.0, 6.0], [7.0, -6.0]])
     schedule = _trigger_schedule()
     k_trig = 0
@@ -112,12 +118,19 @@ def log_synthetic_run(rec: rr.RecordingStream, *, link_stats: bool = True, **log
         state["1->2"] = "lossy"
         while k_trig < len(schedule) and schedule[k_trig][0] <= t + 1e-12:
             tt_, v, ie, idx = schedule[k_trig]
-            lg.log_trigger(tt_, v, ie, idx)
+            lg.log_trigger(tt_, v, ie, idx, step=k)
             for key in links:
                 if key.startswith(f"{v}->"):
                     sent[key] += 1
             k_trig += 1
-        lg.log_state(t, k, pos, psi, (float(leader[0]), float(leader[1])), err, body, state)
+        if batch == 1:
+            lg.log_state(t, k, pos, psi, (float(leader[0]), float(leader[1])), err, body, state)
+        else:
+            if pending and state != pending[-1][-1]:
+                _log_batch(lg, pending)
+            pending.append((t, k, pos, psi, leader.copy(), err, body, state))
+            if len(pending) >= batch or (link_stats and k % 10 == 0):
+                _log_batch(lg, pending)
         if link_stats and k % 10 == 0:
             lg.log_link_stats(
                 t,
@@ -139,6 +152,7 @@ def log_synthetic_run(rec: rr.RecordingStream, *, link_stats: bool = True, **log
             )
         if k == 850:
             lg.log_event(t, "link 1->3 down", "WARNING")
+    _log_batch(lg, pending)
     lg.log_event(t, "end", "INFO")
     per: dict[int, int] = {}
     for _, v, _, _ in schedule:
@@ -151,6 +165,15 @@ def log_synthetic_run(rec: rr.RecordingStream, *, link_stats: bool = True, **log
         last_t=t,
         stats=lg.stats,
     )
+
+
+def _log_batch(lg: FleetLogger, frames: list[tuple]) -> None:
+    """``lg.log_states`` of the buffered ``(t, k, pos, psi, leader, err, body, state)`` frames (then forgets them)."""
+    if frames:
+        t, k, pos, psi, leader, err, body, state = (list(col) for col in zip(*frames))
+        lg.log_states(np.array(t), np.array(k), np.stack(pos), np.stack(psi), np.stack(leader), np.stack(err),
+                      np.stack(body), state[-1])
+        frames.clear()
 
 
 @pytest.fixture(autouse=True)
@@ -283,6 +306,59 @@ def test_values_round_trip(run_rrd: tuple[Path, SyntheticRun]) -> None:
     assert len(sent) > 10 and len(sent[0]) == len(senders)  # one series per sending vessel
     assert np.allclose(np.asarray(bits), 10 * np.asarray(sent))
     assert np.all(np.asarray(sent) >= 0)
+
+
+def _every_row(path: Path) -> dict[str, list[str]]:
+    """Every temporal row of a recording per entity, as sorted JSON strings (Rerun's own reader)."""
+    import json
+
+    out: dict[str, list[str]] = {}
+    for chunk in RrdReader(path).stream():
+        if chunk.is_static or chunk.entity_path == "/__properties":
+            continue
+        b = chunk.to_record_batch()
+        cols = {name: b.column(name) for name in b.schema.names if "rowid" not in name.lower().replace("_", "")}
+        values = {name: (c.cast("int64") if str(c.type).startswith("duration") else c).to_pylist()
+                  for name, c in cols.items()}
+        rows = out.setdefault(chunk.entity_path, [])
+        rows += [json.dumps({name: v[i] for name, v in sorted(values.items())}, default=str) for i in range(b.num_rows)]
+    return {entity: sorted(rows) for entity, rows in out.items()}
+
+
+def test_states_logged_in_batches_give_the_same_recording(tmp_path: Path, run_rrd: tuple[Path, SyntheticRun]) -> None:
+    """log_states over batches of frames (the fleet's viz process) writes the rows log_state writes frame by frame,
+    the ping rings of triggers logged before the frames that precede them included."""
+    path, run = run_rrd
+    out = tmp_path / "batched.rrd"
+    rec = open_recording("usvfleet", recording_id_for("test-synthetic"), ViewerOptions(rrd=out))
+    batched = log_synthetic_run(rec, batch=7)
+    close_recording(rec)
+    one, many = _every_row(path), _every_row(out)
+    assert batched.stats.map_frames == run.stats.map_frames and batched.stats.scalar_frames == run.stats.scalar_frames
+    assert set(one) == set(many) and len(one) > 20
+    for entity in one:
+        assert one[entity] == many[entity], entity
+
+
+def test_marks_wait_for_the_frame_of_their_time(tmp_path: Path) -> None:
+    """A trigger or a drop logged before the frames that precede it is drawn from its own time on, not before."""
+    rec = open_recording("usvfleet", recording_id_for("test-marks"), ViewerOptions(rrd=tmp_path / "m.rrd"))
+    lg = FleetLogger(rec, map_period_s=0.2)
+    lg.log_setup(IDS, OFFSETS, EDGES, IDS, np.array([[0.0, 0.0], [10.0, 0.0]]), {"1-2": math.sqrt(50)}, "marks")
+    pos = np.array([OFFSETS[v] for v in IDS], dtype=float)
+    lg.log_trigger(0.5, 2, None, (1, 1))  # arrives before the frames at 0.2 and 0.4
+    lg.log_link_stats(0.5, {"links": {"2->1": {"sent": 3, "delivered": 2, "dropped": {"loss": 1}}}})
+    lg.log_drops(0.5, {"2->1": 1})
+    ts = np.array([0.2, 0.4, 0.6])
+    frames = len(ts)
+    lg.log_states(ts, np.array([20, 40, 60]), np.repeat(pos[None], frames, axis=0), np.zeros((frames, len(IDS))),
+                  np.zeros((frames, 2)), np.zeros((frames, len(IDS), 2)), None, None)
+    lg.flush()
+    close_recording(rec)
+    rings = _rows_of(tmp_path / "m.rrd", "/map/earth/pings", "LineStrips2D:strips")
+    crosses = _rows_of(tmp_path / "m.rrd", "/map/earth/drops", "LineStrips2D:strips")
+    assert [len(r or []) for r in rings] == [0, 0, 1]
+    assert [len(r or []) for r in crosses] == [0, 0, 4]  # two crosses (a line pair each) at 0.6 s
 
 
 def _rows_of(path: Path, entity: str, column_suffix: str) -> list[list]:
@@ -904,3 +980,49 @@ def test_viz_process_counts_and_drops_malformed_samples(tmp_path: Path) -> None:
         assert viz.log.stats.triggers == 1 and viz.log.stats.states_in == 2 and viz.log.stats.link_in == 1
     finally:
         viz.close()
+
+
+def test_viz_process_gives_each_frame_the_link_states_of_its_time() -> None:
+    """The viz process's intake: link statistics come ahead of the frames before them (frames travel in
+    batches); each frame is drawn with the latest link states not later than itself."""
+    from types import SimpleNamespace
+
+    from usvfleet.config import scenario as S
+    from usvfleet.config.builder import build_link_model, radio_links
+    from usvfleet.fleet.nodes.viz import _Intake
+    from usvfleet.fleet.wire import pack_link_stats, pack_tick
+
+    sc = S.load("paper")
+    params = S.resolve(sc)
+    n = params.n
+    model = build_link_model(sc, radio_links(params))
+    names = list(model.link_state())
+
+    class Capture:  # what the intake hands to RunViz
+        def __init__(self) -> None:
+            self.frames: list[tuple[float, str | None]] = []
+            self.snapshots = 0
+
+        def states(self, ks, ts, xy, psi, leader, link_state) -> None:
+            self.frames += [(float(t), None if link_state is None else link_state[names[0]]) for t in ts]
+
+        def link_snapshots(self, snapshots, steps) -> None:
+            self.snapshots += len(snapshots)
+
+    def stats(t: float, state: str) -> tuple:
+        rows = model.counter_rows()
+        return ("link", "usvfleet/r/stats/link", pack_link_stats(int(t * 100), t, rows, [state] * len(rows)), None)
+
+    def frames(*ts: float) -> tuple:
+        payload = b"".join(pack_tick(int(t * 100), t, 0, (0.0, 0.0), *np.zeros((6, n))) for t in ts)
+        return ("tick", "usvfleet/r/truth/frame", payload, None)
+
+    viz = Capture()
+    fp = SimpleNamespace(counters=SimpleNamespace(malformed=0), params=params)
+    intake = _Intake(viz, fp)
+    intake.take([stats(0.0, "delivering"), stats(0.2, "down"), frames(0.0, 0.05, 0.1, 0.15)])
+    intake.take([stats(0.4, "lossy"), frames(0.2, 0.25, 0.3, 0.35)])
+    intake.take([frames(0.4, 0.45)])
+    assert fp.counters.malformed == 0 and viz.snapshots == 3
+    assert viz.frames == [(0.0, "delivering"), (0.05, "delivering"), (0.1, "delivering"), (0.15, "delivering"),
+                          (0.2, "down"), (0.25, "down"), (0.3, "down"), (0.35, "down"), (0.4, "lossy"), (0.45, "lossy")]

@@ -220,7 +220,9 @@ DEFAULTS: dict[str, Any] = {
     "viz.scalar_period_s": 0.05,
     # ... and sends them this many at a time (one message per 0.2 s of simulation time, the map's rate):
     # a quarter of the messages through the router and into the viz process. No frame waits longer than
-    # viz.batch_s of wall time for its batch, so a live view lags by at most that much more
+    # viz.batch_s of wall time for its batch, so a live view lags by at most that much more. The
+    # in-process runtime's recording takes its frames this many at a time too (RunViz.state): the plots
+    # of a batch are computed together
     "viz.frames_per_message": 4,
     # link-counter snapshots for the plots and the drop marks, in simulation time (s)
     "viz.link_stats_period_s": 0.2,
