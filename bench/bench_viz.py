@@ -6,9 +6,10 @@ file in a temporary folder and prints, per fleet size, the mean cost per
 plant step of ``log_state`` and the cost of each kind of call.
 
 With ``--paper [--flush-every 5 20] [--reps 3]`` it instead replays what the
-viz process gets in a run of the paper scenario (truth at every step, link
-counters, triggers and events, captured from the in-process runtime) into
-:class:`usvfleet.output.runviz.RunViz`, flushing the file every so many
+viz process gets in a run of the paper scenario (its truth frames, link
+statistics, triggers and events on the wire, captured from the in-process
+runtime) into the viz process's own intake, a wake-up's samples together
+every 0.5 s of simulation time, flushing the file every so many
 seconds of simulation time as the fleet's checkpoints do (5 s of simulation:
 0.5 s of wall time at 10x real time; 20 s: 2 s), and prints the CPU time of
 the whole recording and of each kind of call, in ms per run (the least of
@@ -127,17 +128,19 @@ def bench(n: int, steps: int, dt: float, out_dir: Path) -> dict[str, float]:
     }
 
 
-def paper_inputs() -> list[tuple]:
-    """What a viz process gets in a paper run, in order: ``("frames", bytes)`` (a ``truth/frame`` message of
-    ``viz.frames_per_message`` ticks, at the plant's rule), ``("link", bytes)`` (a ``stats/link`` message every
-    ``viz.link_stats_period_s``), ``("trigger", k, t, vessel, index)`` and ``("event", k, t, text)``, captured
-    from the in-process runtime and put in the fleet's wire form."""
+def paper_inputs() -> list[tuple[float, tuple]]:
+    """What a viz process gets in a paper run, in order, as ``(t_s, sample)`` with ``sample`` the
+    ``(kind, key, payload, attachment)`` of its inbox: ``truth/frame`` messages of ``viz.frames_per_message``
+    ticks at the plant's rule, ``stats/link`` every ``viz.link_stats_period_s``, ``stats/trigger/<i>`` and
+    ``events``; captured from the in-process runtime and put in the fleet's wire form."""
     from usvfleet.config import defaults as D
     from usvfleet.config import scenario as S
-    from usvfleet.fleet.wire import pack_link_stats, pack_tick
+    from usvfleet.fleet.transport import Keys
+    from usvfleet.fleet.wire import TRIGGER, pack_link_stats, pack_tick
     from usvfleet.inproc import simulate
 
-    items: list[tuple] = []
+    keys = Keys("bench-paper")
+    items: list[tuple[float, tuple]] = []
     link_period_s = float(D.get("viz.link_stats_period_s"))
     frame_period_s = float(D.get("viz.scalar_period_s"))
     per_message = int(D.get("viz.frames_per_message"))
@@ -152,58 +155,71 @@ def paper_inputs() -> list[tuple]:
             frames.append(pack_tick(k, t, 0, tuple(plant.leader_position()), xy[:, 0], xy[:, 1], plant.psi, zeros,
                                     zeros, zeros))
             if len(frames) >= per_message:
-                items.append(("frames", b"".join(frames)))
+                items.append((t, ("tick", keys.truth("frame"), b"".join(frames), None)))
                 frames.clear()
         if t + 1e-9 >= next_t["link"]:
             next_t["link"] = t + link_period_s
-            items.append(("link", pack_link_stats(k, t, links.counter_rows(), list(links.link_state().values()))))
+            payload = pack_link_stats(k, t, links.counter_rows(), list(links.link_state().values()))
+            items.append((t, ("link", keys.stats("link"), payload, None)))
 
     def on_trigger(k, t, vid, index) -> None:
-        items.append(("trigger", k, t, vid, None if index is None else tuple(index)))
+        ix, iy = (0, 0) if index is None else index
+        items.append((t, ("trigger", keys.stats(f"trigger/{vid}"), TRIGGER.pack(k, t, ix, iy), None)))
 
     def on_event(t, text) -> None:
-        items.append(("event", 0, t, text))
+        items.append((t, ("event", keys.events, json.dumps({"t_s": t, "text": text, "level": "WARN"}).encode(), None)))
 
     simulate(S.load("paper"), on_step=on_step, on_trigger=on_trigger, on_event=on_event)
     if frames:
-        items.append(("frames", b"".join(frames)))
+        items.append((items[-1][0], ("tick", keys.truth("frame"), b"".join(frames), None)))
     return items
 
 
-def replay_paper(items: list[tuple], flush_every_s: float, out_dir: Path) -> dict[str, float]:
-    """CPU time (ms) of recording ``items`` (:func:`paper_inputs`), flushed every ``flush_every_s`` of simulation time.
+def replay_paper(items: list[tuple[float, tuple]], flush_every_s: float, out_dir: Path,
+                 wake_s: float = 0.5) -> dict[str, float]:
+    """CPU time (ms) of recording ``items`` (:func:`paper_inputs`) as the fleet's viz process does
+    (:class:`usvfleet.fleet.nodes.viz._Intake`): a wake-up's samples together, every ``wake_s`` of simulation
+    time (``viz.batch_s`` of wall time at 10x real time), the file flushed every ``flush_every_s``.
 
-    Returns the total and its parts: ``frames`` (decoding and logging them: the map and the plots),
-    ``link`` snapshots (decoding and logging), ``trigger`` and ``event`` calls, and ``flush`` (the checkpoints
-    and the last flush).
+    Returns the total and its parts: ``frames`` (decoding the frames, the plots; the map is drawn at the
+    flushes), ``link`` (logging the link statistics; their decoding is in ``other``), ``trigger`` (triggers and
+    events), ``other`` (the rest of the wake-ups: decoding, dispatch) and ``flush`` (the checkpoints and the last
+    flush, with the map frames drawn then).
     """
+    from types import SimpleNamespace
+
     from usvfleet.config import scenario as S
-    from usvfleet.fleet.wire import unpack_frames, unpack_link_stats
+    from usvfleet.fleet.nodes.viz import _Intake
     from usvfleet.output.runviz import RunViz
 
     sc = S.load("paper")
     viz = RunViz(sc, ViewerOptions(rrd=out_dir / "paper.rrd"), run_name="bench-paper")
-    n = viz.fp.n
+    fp = SimpleNamespace(counters=SimpleNamespace(malformed=0), params=viz.fp)
+    intake = _Intake(viz, fp)
     acc: dict[str, float] = {}
-    next_flush = flush_every_s
-    for item in items:
-        kind = item[0]
-        t0 = time.thread_time()
-        if kind == "frames":
-            f = unpack_frames(item[1], n)
-            viz.states(f.k, f.t_s, f.xy, f.psi, f.leader_xy, None)
-            t = float(f.t_s[-1])
-        elif kind == "link":
-            k, snap = unpack_link_stats(item[1], n)
-            viz.link_stats(snap.t_s, snap, step=k)
-            t = snap.t_s
-        elif kind == "trigger":
-            t = item[2]
-            viz.trigger(t, item[3], item[4], step=item[1])
-        else:
-            t = item[2]
-            viz.event(t, item[3], "WARN")
-        acc[kind] = acc.get(kind, 0.0) + time.thread_time() - t0
+
+    def timed(name: str, fn):
+        def call(*args, **kwargs):
+            t0 = time.thread_time()
+            try:
+                return fn(*args, **kwargs)
+            finally:
+                acc[name] = acc.get(name, 0.0) + time.thread_time() - t0
+        return call
+
+    intake._log_frames = timed("frames", intake._log_frames)
+    intake._take = timed("trigger", intake._take)
+    viz.link_snapshots = timed("link", viz.link_snapshots)
+    next_flush, next_wake, batch = flush_every_s, wake_s, []
+    total = 0.0
+    for k, (t, sample) in enumerate(items):
+        batch.append(sample)
+        if t >= next_wake - 1e-9 or k == len(items) - 1:
+            next_wake = t + wake_s
+            t0 = time.thread_time()
+            intake.take(batch)
+            total += time.thread_time() - t0
+            batch = []
         if t >= next_flush:
             t0 = time.thread_time()
             viz.flush()
@@ -213,7 +229,10 @@ def replay_paper(items: list[tuple], flush_every_s: float, out_dir: Path) -> dic
     viz.log.flush()
     acc["flush"] = acc.get("flush", 0.0) + time.thread_time() - t0
     viz.close()
-    acc["total"] = sum(acc.values())
+    if fp.counters.malformed:
+        raise SystemExit(f"{fp.counters.malformed} samples refused in the replay")
+    acc["other"] = total - sum(v for key, v in acc.items() if key != "flush")
+    acc["total"] = total + acc["flush"]
     return {key: 1e3 * v for key, v in acc.items()}
 
 

@@ -21,6 +21,7 @@ logged once, statically, by the caller; latest-at joins them with the rows.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any, NamedTuple
 
@@ -124,7 +125,8 @@ class ColumnBuffer:
         rows.extra.append(extra)
         self.rows += 1
 
-    def add_rows(self, path: str, kind: str, t_s: np.ndarray, steps: np.ndarray, data: np.ndarray) -> None:
+    def add_rows(self, path: str, kind: str, t_s: np.ndarray, steps: np.ndarray, data: Sequence[Any],
+                 extra: Sequence[Any] | None = None) -> None:
         """Buffer several rows of ``path`` at once: row ``k`` is ``data[k]`` at ``t_s[k]``, step ``steps[k]``.
 
         Parameters
@@ -132,13 +134,15 @@ class ColumnBuffer:
         path : str
             Entity path.
         kind : str
-            One of :data:`KINDS` (rows without ``extra``: ``scalars`` or ``points``); fixed per path.
+            One of :data:`KINDS`; fixed per path.
         t_s : numpy.ndarray, shape (S,)
             Simulation times of the rows (s).
         steps : numpy.ndarray, shape (S,)
             Plant steps of the rows.
-        data : numpy.ndarray, shape (S, ...)
-            One row's data per entry along the first axis (not copied: pass an array nobody changes).
+        data : sequence, e.g. numpy.ndarray of shape (S, ...)
+            One row's data per entry (as :meth:`add` takes it; not copied: pass arrays nobody changes).
+        extra : sequence, optional
+            One row's ``extra`` per entry (see :meth:`add`); default: none.
 
         Raises
         ------
@@ -150,7 +154,7 @@ class ColumnBuffer:
         if not all(map(math.isfinite, t)):
             raise ValueError(f"{path}: a row at a time that is not finite")
         st = steps.tolist() if isinstance(steps, np.ndarray) else [int(x) for x in steps]
-        if not len(t) == len(st) == len(data):
+        if not len(t) == len(st) == len(data) or (extra is not None and len(extra) != len(t)):
             raise ValueError(f"{path}: {len(t)} times, {len(st)} steps and {len(data)} rows")
         rows = self._by_path.get(path)
         if rows is None or rows.kind != kind:
@@ -158,7 +162,7 @@ class ColumnBuffer:
         rows.t_s += t
         rows.steps += st
         rows.data.extend(data)
-        rows.extra += [None] * len(t)
+        rows.extra += [None] * len(t) if extra is None else list(extra)
         self.rows += len(t)
 
     def _rows_of(self, path: str, kind: str) -> _Rows:

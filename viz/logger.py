@@ -91,6 +91,8 @@ LEADER_LINK_BULGE = 0.12
 VESSEL_POINT_UI = 6.0
 """Radius of a vessel point in UI points (constant on screen, any zoom)."""
 MAX_BUFFERED_ROWS = 50_000
+#: Map frames kept before they are drawn (they are drawn together at a flush, or when this many wait).
+_MAP_FRAMES_HELD = 256
 """Without a live sink, rows buffered before a flush (a 40 s paper run is about 12 000)."""
 
 # Packed layout (live stream): what each packed layer looks like, in the order it is drawn
@@ -278,6 +280,7 @@ class FleetLogger:
         self.max_messages_per_s = max_messages_per_s
         self.plot_window_s = float(plot_window_s)
         self._frame_lines: dict[str, tuple[list[np.ndarray], list[Any], list[float]]] = {}
+        self._map_pending: list[tuple[float, int, np.ndarray, np.ndarray, np.ndarray, tuple[list, list]]] = []
         self._frame_points: dict[str, tuple[np.ndarray, list[Any], list[float], list[str]]] = {}
         self._trigger_ids: list[int] = []
         self.rec = rec
@@ -326,9 +329,9 @@ class FleetLogger:
         self._link_order: list[str] = []  # "i->j", in order of appearance: the series of the per-link plots
         self._link_pos: dict[str, int] = {}  # its inverse
         self._senders: list[int] = []
-        self._link_sender = np.zeros(0, dtype=np.intp)  # each link's sender, as its place in _senders
+        self._sender_matrix = np.zeros((0, 0))  # (links, senders): 1 where the link is the sender's
         self._drop_reasons: list[str] = []
-        self._rows_of: tuple[Any, ...] = (None, None, None, None)  # _link_rows' answer for the last link set
+        self._rows_of: tuple[Any, ...] = (None, None, None, None, False)  # _link_rows' answer for the last link set
         self._prev_drop_sum = np.zeros(0)  # each link's drops (all reasons) at the last snapshot
         self._prev_values = np.zeros((0, len(COUNTER_COLUMNS)))  # its counters then (NaN: unknown)
         self._prev_total: dict[str, float] = {}
@@ -356,6 +359,7 @@ class FleetLogger:
             self._flush_buffer(now)
 
     def _flush_buffer(self, now: float | None = None) -> None:
+        self._draw_pending_map()
         if self.buffer.rows:
             before = self.buffer.chunks_sent
             self.buffer.flush()
@@ -858,7 +862,8 @@ class FleetLogger:
             scalar_frames: list[int] = []
             for f, t in enumerate(ts.tolist()):
                 if t < self._last_t - _EPS:
-                    # time went backwards: a new run on the same logger
+                    # time went backwards: a new run on the same logger (the old one's frames drawn first)
+                    self._draw_pending_map()
                     self._next_map_t = self._next_scalar_t = self._next_link_t = -math.inf
                     self._trail_piece += 1
                     self._trail = [[] for _ in self._trail]
@@ -875,11 +880,18 @@ class FleetLogger:
                 return
             pos = np.asarray(positions_m, dtype=float).reshape(len(ts), -1, 2)
             leader = np.asarray(leader_m, dtype=float).reshape(len(ts), 2)
-            for f in map_frames:
-                self._step = int(steps[f])
-                self._log_map(float(ts[f]), pos[f], np.asarray(headings_rad[f], dtype=float).reshape(-1), leader[f],
-                              link_state)
-                self.stats.map_frames += 1
+            if map_frames:
+                colors = self._colors_of_links(link_state)
+                frames = [(float(ts[f]), int(steps[f]), pos[f], np.asarray(headings_rad[f], dtype=float).reshape(-1),
+                           leader[f], colors) for f in map_frames]
+                self.stats.map_frames += len(frames)
+                if self.packed:
+                    self._draw_map(frames)  # the live stream: one packed row per frame
+                else:
+                    # drawn together at the next flush (rows reach the sinks only then anyway)
+                    self._map_pending += frames
+                    if len(self._map_pending) >= _MAP_FRAMES_HELD:
+                        self._draw_pending_map()
             if scalar_frames:
                 rows = np.array(scalar_frames)
                 self._log_scalars(ts[rows], np.asarray(steps)[rows], pos[rows], np.asarray(errors_m, dtype=float)[rows],
@@ -899,39 +911,115 @@ class FleetLogger:
             self._anchors_of = pos
         return self._anchors.get(v)
 
-    def _log_map(
-        self,
-        t: float,
-        pos: np.ndarray,
-        psi: np.ndarray,
-        leader: np.ndarray,
-        link_state: Mapping[str, str] | None,
-    ) -> None:
-        n = len(pos)
-        ok = np.isfinite(pos).all(axis=1)
-        shown = np.where(ok[:, None], pos, np.nan)
-        self._points(E.VESSELS, t, shown)
-        self._points(E.VESSEL_OUTLINES, t, shown)
-        self._points(E.VESSEL_LABELS, t, shown + self._label_offset)
-        if len(psi) == n:
-            vec = HEADING_ARROW_M * np.stack([np.cos(psi), np.sin(psi)], axis=1)
-            vec[~(ok & np.isfinite(psi))] = 0.0
-            self._row(E.HEADINGS, "arrows", t, None, (np.nan_to_num(pos), vec))
-        if np.isfinite(leader).all():
-            self._lines(E.LEADER, t, [leader + (LEADER_DIAMOND_M + 0.15) * _DIAMOND,
-                                      leader + LEADER_DIAMOND_M * _DIAMOND])
-            # up and to the left: the vessel labels sit up and to the right (vessel 1 is on the leader)
-            self._points(E.LEADER_LABEL, t, [leader + np.array([-2.5 * LEADER_DIAMOND_M, LEADER_DIAMOND_M + 1.4])])
-            if len(self._offsets) == n:
-                slots = leader[None, :] + self._offsets
-                self._lines(E.SLOTS, t, [s + SLOT_RING_M * _CIRCLE for s in slots])
-        self._log_links(t, pos, leader, link_state)
-        self._log_marks(t, pos, leader)
-        self._log_trails(t, pos, ok)
+    def _draw_pending_map(self) -> None:
+        if self._map_pending:
+            frames, self._map_pending = self._map_pending, []
+            self._draw_map(frames)
+
+    def _draw_map(self, frames: list[tuple[float, int, np.ndarray, np.ndarray, np.ndarray, tuple[list, list]]]) -> None:
+        """Draw map frames ``(t, step, positions (N, 2), headings (N,), leader (2,), link colours)``.
+
+        The layers that depend on a frame alone are computed for all the frames
+        together; the marks (pings, drops) and the trails, which carry state
+        from one frame to the next, frame by frame.
+        """
+        try:
+            pos = np.stack([f[2] for f in frames])
+        except ValueError:  # the fleet changed size between these frames: one at a time
+            for frame in frames:
+                self._draw_map([frame])
+            return
+        t = np.array([f[0] for f in frames])
+        steps = np.array([f[1] for f in frames], dtype=np.int64)
+        leader = np.stack([f[4] for f in frames])
+        n_frames, n = pos.shape[:2]
+        psi = np.stack([f[3] for f in frames]) if all(len(f[3]) == n for f in frames) else None
+        ok = np.isfinite(pos).all(axis=2)
+        layers = self._map_layers(pos, ok, psi, leader, [f[5] for f in frames])
         x0, x1, y0, y1 = self._bounds if self._bounds is not None else (0.0, 1.0, 0.0, 1.0)
-        self._points(E.TIME_LABEL, t, [[x0 + 0.5 * (x1 - x0), y1 - 0.03 * (y1 - y0)]], [f"t = {t:.1f} s"])
-        if self.packed:
-            self._flush_packed_frame(t)
+        time_xy = np.array([[x0 + 0.5 * (x1 - x0), y1 - 0.03 * (y1 - y0)]])
+        time_text = [[f"t = {tt:.1f} s"] for tt in t.tolist()]
+        step_before = self._step
+        if not self.packed:
+            for path, kind, which, data, extra in layers:
+                self.buffer.add_rows(path, kind, t[which], steps[which], data, extra)
+            self.buffer.add_rows(E.TIME_LABEL, "points", t, steps, [time_xy] * n_frames, time_text)
+        for f in range(n_frames):
+            tf = float(t[f])
+            self._step = int(steps[f])
+            if self.packed:
+                for path, kind, which, data, extra in layers:
+                    k = np.searchsorted(which, f)
+                    if k < len(which) and which[k] == f:
+                        if kind == "points":
+                            self._points(path, tf, data[k], None if extra is None else extra[k])
+                        elif kind == "strips":
+                            self._lines(path, tf, data[k], None if extra is None else extra[k])
+                        else:
+                            self._row(path, kind, tf, None, data[k])
+            self._log_marks(tf, pos[f], leader[f])
+            self._log_trails(tf, pos[f], ok[f])
+            if self.packed:
+                self._points(E.TIME_LABEL, tf, time_xy, time_text[f])
+                self._flush_packed_frame(tf)
+        self._step = step_before
+
+    def _map_layers(self, pos: np.ndarray, ok: np.ndarray, psi: np.ndarray | None, leader: np.ndarray,
+                    colors: list[tuple[list, list]]) -> list[tuple[str, str, np.ndarray, list, list | None]]:
+        """The map layers of F frames that depend on each frame alone: ``(path, kind, frames, rows, extra)``,
+        a row (and its colours) for each frame in ``frames``.
+
+        Parameters are the frames' positions (F, N, 2), which of them are drawn
+        (F, N), headings (F, N) or None, leader positions (F, 2) and link colours.
+        """
+        n_frames, n = pos.shape[:2]
+        every = np.arange(n_frames)
+        shown = np.where(ok[:, :, None], pos, np.nan)
+        layers: list[tuple[str, str, np.ndarray, list, list | None]] = [
+            (E.VESSELS, "points", every, list(shown), None),
+            (E.VESSEL_OUTLINES, "points", every, list(shown), None),
+            (E.VESSEL_LABELS, "points", every, list(shown + self._label_offset), None),
+        ]
+        if psi is not None:
+            vec = HEADING_ARROW_M * np.stack([np.cos(psi), np.sin(psi)], axis=2)
+            vec[~(ok & np.isfinite(psi))] = 0.0
+            layers.append((E.HEADINGS, "arrows", every, list(zip(np.nan_to_num(pos), vec)), None))
+        seen = np.isfinite(leader).all(axis=1)
+        lf = np.flatnonzero(seen)
+        if len(lf):
+            at = leader[lf][:, None, :]
+            outer, inner = at + (LEADER_DIAMOND_M + 0.15) * _DIAMOND, at + LEADER_DIAMOND_M * _DIAMOND
+            layers.append((E.LEADER, "strips", lf, [[o, i] for o, i in zip(outer, inner)], None))
+            # up and to the left: the vessel labels sit up and to the right (vessel 1 is on the leader)
+            label = at + np.array([-2.5 * LEADER_DIAMOND_M, LEADER_DIAMOND_M + 1.4])
+            layers.append((E.LEADER_LABEL, "points", lf, list(label), None))
+            if len(self._offsets) == n:
+                rings = (at[:, :, None, :] + self._offsets[None, :, None, :]) + SLOT_RING_M * _CIRCLE  # (F, N, K, 2)
+                layers.append((E.SLOTS, "strips", lf, [list(r) for r in rings], None))
+        # neighbour links: both ends drawn
+        ia, ib, known = self._pairs_in(pos[0])
+        a, b = pos[:, np.where(known, ia, 0)], pos[:, np.where(known, ib, 0)]
+        drawn = (known[None, :] & np.isfinite(a).all(axis=2) & np.isfinite(b).all(axis=2)).tolist()
+        ends = np.stack([a, b], axis=2)  # (F, links, 2 ends, xy)
+        rows = [[e for e, d in zip(ends[f], drawn[f]) if d] for f in range(n_frames)]
+        extra = [[c for c, d in zip(colors[f][0], drawn[f]) if d] for f in range(n_frames)]
+        layers.append((E.LINKS, "strips", every, rows, extra))
+        # leader links: an arc from the leader to each vessel that sees it
+        k = np.array([self._index.get(v, -1) for v in self._leader_links], dtype=np.intp)
+        there = (k >= 0) & (k < n)
+        rows, extra = [[] for _ in every], [[] for _ in every]
+        if there.any():
+            to = pos[:, np.where(there, k, 0)]
+            start = np.broadcast_to(leader[:, None, :], to.shape)
+            gap = to - start
+            with np.errstate(invalid="ignore"):
+                valid = (there[None, :] & seen[:, None] & np.isfinite(to).all(axis=2)
+                         & ~(np.hypot(gap[..., 0], gap[..., 1]) < 1e-6)).tolist()
+                arcs = _arcs(start.reshape(-1, 2), to.reshape(-1, 2), LEADER_LINK_BULGE).reshape(n_frames, len(k), -1, 2)
+            rows = [[arc for arc, v in zip(arcs[f], valid[f]) if v] for f in range(n_frames)]
+            extra = [[c for c, v in zip(colors[f][1], valid[f]) if v] for f in range(n_frames)]
+        layers.append((E.LEADER_LINKS, "strips", every, rows, extra))
+        return layers
 
     def _colors_of_links(self, link_state: Mapping[str, str] | None) -> tuple[list[Any], list[Any]]:
         """RGBA of each neighbour pair (``_edges``) and leader link (``_leader_links``) in a link-state snapshot.
@@ -960,23 +1048,6 @@ class FleetLogger:
         """Rows in ``pos`` of each neighbour pair's two vessels, and whether both are in it (a fresh mask)."""
         ia, ib = self._edge_rows[:, 0], self._edge_rows[:, 1]
         return ia, ib, (ia >= 0) & (ib >= 0) & (ia < len(pos)) & (ib < len(pos))
-
-    def _log_links(self, t: float, pos: np.ndarray, leader: np.ndarray, link_state: Mapping[str, str] | None) -> None:
-        pair_colors, leader_colors = self._colors_of_links(link_state)
-        ia, ib, drawn = self._pairs_in(pos)
-        drawn[drawn] = np.isfinite(pos[ia[drawn]]).all(axis=1) & np.isfinite(pos[ib[drawn]]).all(axis=1)
-        ends = np.stack([pos[ia[drawn]], pos[ib[drawn]]], axis=1)  # (links drawn, 2 ends, xy)
-        self._lines(E.LINKS, t, list(ends), [c for c, ok in zip(pair_colors, drawn.tolist()) if ok])
-        ends, colors = [], []
-        for v, color in zip(self._leader_links, leader_colors):
-            a, b = self._where(0, pos, leader), self._where(v, pos, leader)
-            if a is None or b is None or math.hypot(b[0] - a[0], b[1] - a[1]) < 1e-6:
-                continue
-            ends.append((a, b))
-            colors.append(color)
-        strips = list(_arcs(np.array([a for a, _ in ends]), np.array([b for _, b in ends]), LEADER_LINK_BULGE)) \
-            if ends else []
-        self._lines(E.LEADER_LINKS, t, strips, colors)
 
     def _log_marks(self, t: float, pos: np.ndarray, leader: np.ndarray) -> None:
         # one ring per vessel, from its latest trigger: a vessel that samples every step at the
@@ -1239,39 +1310,46 @@ class FleetLogger:
     def _log_link_block(self, taken: list[tuple[LinkSnapshot, int]]) -> None:
         """The rows of S snapshots of one set of links (see :meth:`log_link_stats`)."""
         snaps = [snap for snap, _ in taken]
-        rows, reason_cols = self._link_rows(snaps[0])
+        rows, reason_cols, in_order = self._link_rows(snaps[0])
         n_snaps, n_links, order = len(snaps), len(self._link_order), self._link_order
         t = np.array([snap.t_s for snap in snaps])
         steps = np.array([step for _, step in taken], dtype=np.int64)
-        # the snapshots in this logger's order of links and reasons (links they lack: unknown, no drops)
-        values = np.full((n_snaps, n_links, len(COUNTER_COLUMNS)), math.nan)
-        values[:, rows] = np.stack([snap.values for snap in snaps])
-        dropped = np.zeros((n_snaps, n_links, len(self._drop_reasons)))
-        dropped[:, rows[:, None], np.asarray(reason_cols, dtype=np.intp)[None, :]] = np.stack([s.dropped for s in snaps])
-        present = np.zeros(n_links, dtype=bool)
-        present[rows] = True
-        drop_sum = np.where(present, dropped.sum(axis=2), 0.0)
+        if in_order:  # the usual case: every link, in this logger's order
+            values = np.stack([snap.values for snap in snaps])
+            dropped = np.stack([snap.dropped for snap in snaps])
+            drop_sum = dropped.sum(axis=2)
+        else:  # in this logger's order of links and reasons (links they lack: unknown, no drops)
+            values = np.full((n_snaps, n_links, len(COUNTER_COLUMNS)), math.nan)
+            values[:, rows] = np.stack([snap.values for snap in snaps])
+            dropped = np.zeros((n_snaps, n_links, len(self._drop_reasons)))
+            dropped[:, rows[:, None], np.asarray(reason_cols, dtype=np.intp)[None, :]] = np.stack(
+                [s.dropped for s in snaps])
+            present = np.zeros(n_links, dtype=bool)
+            present[rows] = True
+            drop_sum = np.where(present, dropped.sum(axis=2), 0.0)
         prev_drop_sum = np.zeros((n_snaps, n_links))
         prev_drop_sum[0, :len(self._prev_drop_sum)] = self._prev_drop_sum
         prev_drop_sum[1:] = drop_sum[:-1]
         new_drops = drop_sum - prev_drop_sum  # since the previous snapshot, for the map
-        for k in np.flatnonzero((new_drops > 0).any(axis=1)).tolist():
-            self.log_drops(float(t[k]), {order[j]: int(new_drops[k, j]) for j in np.flatnonzero(new_drops[k] > 0).tolist()})
+        if (new_drops > 0).any():
+            for k in np.flatnonzero((new_drops > 0).any(axis=1)).tolist():
+                self.log_drops(float(t[k]), {order[j]: int(new_drops[k, j])
+                                             for j in np.flatnonzero(new_drops[k] > 0).tolist()})
         dt = np.diff(t, prepend=0.0 if self._prev_link_t is None else self._prev_link_t)
         rated = dt > 0  # rates need time between two snapshots
         if n_links and self.detail:
-            before = np.zeros_like(values)
-            prev = self._prev_values
-            before[0, :len(prev)] = np.nan_to_num(prev, nan=0.0)  # a link not seen before starts from zero
-            before[1:] = np.nan_to_num(values[:-1], nan=0.0)
             if rated.any():
+                cur = values[:, :, _RATE_COLUMNS]  # (S, links, fields)
+                before = np.zeros_like(cur)
+                prev = self._prev_values
+                before[0, :len(prev)] = np.nan_to_num(prev[:, _RATE_COLUMNS], nan=0.0)  # a new link starts at 0
+                before[1:] = np.nan_to_num(cur[:-1], nan=0.0)
                 with np.errstate(divide="ignore", invalid="ignore"):
-                    for path, name in _SENDER_RATE_FIELDS.items():
-                        c = LINK_COLUMN[name]
-                        rate = np.where(np.isnan(values[:, :, c]), 0.0, (values[:, :, c] - before[:, :, c]) / dt[:, None])
-                        per_sender = np.array([np.bincount(self._link_sender, weights=r, minlength=len(self._senders))
-                                               for r in rate[rated]])
-                        self.buffer.add_rows(path, "scalars", t[rated], steps[rated], per_sender)
+                    rate = np.where(np.isnan(cur), 0.0, (cur - before) / dt[:, None, None])
+                # summed per sender: (S, fields, senders)
+                per_sender = np.einsum("skf,kn->sfn", rate[rated], self._sender_matrix)
+                for f, path in enumerate(_SENDER_RATE_FIELDS):
+                    self.buffer.add_rows(path, "scalars", t[rated], steps[rated], per_sender[:, f])
             self.buffer.add_rows(E.NET_QUEUE, "scalars", t, steps, values[:, :, LINK_COLUMN["queue_max"]])
             self.buffer.add_rows(E.NET_LATENCY, "scalars", t, steps, 1000.0 * values[:, :, LINK_COLUMN["latency_mean_s"]])
             per_reason = dropped.sum(axis=1)
@@ -1309,12 +1387,13 @@ class FleetLogger:
             n = np.array([float(sum(d.values())) if isinstance(d, Mapping) else float(d) for d in dropped])
             self.buffer.add_rows(f"{E.NET_TOTAL}/dropped", "scalars", t, steps, n[:, None])
 
-    def _link_rows(self, snap: LinkSnapshot) -> tuple[np.ndarray, list[int]]:
-        """Where the snapshot's links and drop reasons go in this logger's order; new ones are appended
-        (and the network plots styled again). Kept per link set: a run's snapshots share one."""
+    def _link_rows(self, snap: LinkSnapshot) -> tuple[np.ndarray, list[int], bool]:
+        """Where the snapshot's links and drop reasons go in this logger's order (and whether that is their own
+        order); new ones are appended (and the network plots styled again). Kept per link set: a run's snapshots
+        share one."""
         names = snap.names
         if names is self._rows_of[0] and snap.reasons == self._rows_of[1]:
-            return self._rows_of[2], self._rows_of[3]
+            return self._rows_of[2], self._rows_of[3], self._rows_of[4]
         new_links = [(k, int(s)) for k, s in zip(names, snap.src.tolist()) if k not in self._link_pos]
         new_reasons = [r for r in snap.reasons if r not in self._drop_reasons]
         for k, sender in new_links:
@@ -1326,12 +1405,16 @@ class FleetLogger:
         self._drop_reasons.extend(new_reasons)
         if new_links or new_reasons:
             senders = {s: k for k, s in enumerate(self._senders)}
-            self._link_sender = np.array([senders[parse_link_key(k)[0]] for k in self._link_order], dtype=np.intp)
+            self._sender_matrix = np.zeros((len(self._link_order), len(self._senders)))
+            for k, key in enumerate(self._link_order):  # link k's sender: a 1 in its column
+                self._sender_matrix[k, senders[parse_link_key(key)[0]]] = 1.0
             self._style_links()
         rows = np.array([self._link_pos[k] for k in names], dtype=np.intp)
         reason_cols = [self._drop_reasons.index(r) for r in snap.reasons]
-        self._rows_of = (names, snap.reasons, rows, reason_cols)
-        return rows, reason_cols
+        in_order = (len(rows) == len(self._link_order) and (rows == np.arange(len(rows))).all()
+                    and reason_cols == list(range(len(self._drop_reasons))))
+        self._rows_of = (names, snap.reasons, rows, reason_cols, in_order)
+        return rows, reason_cols, in_order
 
     def _log_totals_packed(self, t: float, step: int | None, total: Mapping[str, Any], dt: float) -> None:
         """Messages sent and delivered per second and the cumulative drops, as one entity (live stream)."""
@@ -1416,6 +1499,7 @@ _SENDER_RATE_FIELDS: dict[str, str] = {
     E.NET_BITS_OFFERED: "bits_offered",
     E.NET_BITS_DELIVERED: "bits_delivered",
 }
+_RATE_COLUMNS = np.array([LINK_COLUMN[name] for name in _SENDER_RATE_FIELDS.values()])
 _TOTAL_FIELDS: dict[str, str] = {
     "sent": "sent_per_s",
     "delivered": "delivered_per_s",
