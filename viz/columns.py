@@ -210,9 +210,7 @@ class ColumnBuffer:
                 flat = np.concatenate(arrays)
             cols = rr.Scalars.columns(scalars=flat).partition(lengths)
         elif kind == "points":
-            pos = [np.asarray(d, dtype=np.float32).reshape(-1, 2) for d in data]
-            lengths = [len(p) for p in pos]
-            flat = np.concatenate(pos) if pos else np.zeros((0, 2), np.float32)
+            flat, lengths = _points_column(data)
             if extra and all(isinstance(x, Style) for x in extra):
                 cols = rr.Points2D.columns(positions=flat, **_style_columns(extra)).partition(lengths)
             elif all(x is not None for x in extra):
@@ -260,12 +258,32 @@ def strips_array(strips: list[Any]) -> pa.Array:
     pyarrow.Array
         One list of 2-D points per strip.
     """
-    pts = [np.asarray(s, dtype=np.float32).reshape(-1, 2) for s in strips]
-    offsets = np.zeros(len(pts) + 1, dtype=np.int32)
-    np.cumsum([len(p) for p in pts], out=offsets[1:])
-    flat = np.concatenate(pts).reshape(-1) if pts else np.zeros(0, np.float32)
+    try:  # strips of one length (rings, arcs, links): one conversion
+        same = np.asarray(strips, dtype=np.float32) if strips else None
+    except ValueError:
+        same = None
+    if same is not None and same.ndim == 3 and same.shape[2] == 2:
+        offsets = np.arange(len(same) + 1, dtype=np.int32) * same.shape[1]
+        flat = same.reshape(-1)
+    else:
+        pts = [np.asarray(s, dtype=np.float32).reshape(-1, 2) for s in strips]
+        offsets = np.zeros(len(pts) + 1, dtype=np.int32)
+        np.cumsum([len(p) for p in pts], out=offsets[1:])
+        flat = np.concatenate(pts).reshape(-1) if pts else np.zeros(0, np.float32)
     points = pa.FixedSizeListArray.from_arrays(pa.array(flat, pa.float32()), type=_STRIPS_TYPE.value_type)
     return pa.ListArray.from_arrays(pa.array(offsets), points, type=_STRIPS_TYPE)
+
+
+def _points_column(data: list[Any]) -> tuple[np.ndarray, list[int]]:
+    """The positions of several ``points`` rows as one (M, 2) float32 array and the rows' lengths."""
+    try:  # rows of one shape (a frame's vessels): one conversion
+        same = np.asarray(data, dtype=np.float32) if data else None
+    except ValueError:
+        same = None
+    if same is not None and same.ndim == 3 and same.shape[2] == 2:
+        return same.reshape(-1, 2), [same.shape[1]] * len(same)
+    pos = [np.asarray(d, dtype=np.float32).reshape(-1, 2) for d in data]
+    return (np.concatenate(pos) if pos else np.zeros((0, 2), np.float32)), [len(p) for p in pos]
 
 
 def _style_columns(styles: list[Style]) -> dict[str, Any]:

@@ -422,22 +422,44 @@ def unpack_link_stats(payload: bytes, n: int) -> tuple[int, LinkSnapshot]:
     if not math.isfinite(t_s) or k == STOP_STEP:
         raise WireError(f"stats/link: step {k} at t = {t_s}")
     rec = np.frombuffer(payload, dtype=_LINK_RECORD, offset=LINK_STATS_HEAD.size)
+    src, dst = _checked_links(payload[LINK_STATS_HEAD.size:], links, n)
+    if (rec["state"] >= len(LINK_STATES)).any():
+        raise WireError("stats/link: an unknown link state")
+    values, dropped = rec["values"], rec["dropped"]
+    counts = values[:, _COUNT_COLUMNS]
+    latency = values[:, _LATENCY_COLUMN]
+    # NaN fails every comparison: the counts must be finite and >= 0, the latency NaN (none yet) or >= 0
+    if not ((counts >= 0).all() and (counts < np.inf).all() and (dropped >= 0).all() and (dropped < np.inf).all()
+            and (np.isnan(latency) | ((latency >= 0) & (latency < np.inf))).all()):
+        raise WireError("stats/link: a counter that is not a finite number >= 0")
+    states = tuple(LINK_STATES[c] for c in rec["state"].tolist())
+    return int(k), LinkSnapshot(float(t_s), src, dst, values.copy(), dropped.copy(), DROP_REASONS, states)
+
+
+_COUNT_COLUMNS = np.array([k for k, name in enumerate(COUNTER_COLUMNS) if name != "latency_mean_s"])
+_LATENCY_COLUMN = COUNTER_COLUMNS.index("latency_mean_s")
+
+
+def _checked_links(records: bytes, links: int, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """The senders and receivers of ``stats/link`` records, checked (and kept for the next message: a run's
+    snapshots all have the same links)."""
+    rec = np.frombuffer(records, dtype=_LINK_RECORD)
+    key = (n, rec[["src", "dst"]].tobytes())
+    known = _LINK_SETS.get(key)
+    if known is not None:
+        return known
     src, dst = rec["src"].astype(np.int64), rec["dst"].astype(np.int64)
     if links and not ((src <= n).all() and (dst >= 1).all() and (dst <= n).all() and (src != dst).all()):
         raise WireError(f"stats/link: a link that is not between two of the {n} vessels or the leader")
     if len(np.unique(src * (n + 1) + dst)) != links:
         raise WireError("stats/link: a link twice")
-    if (rec["state"] >= len(LINK_STATES)).any():
-        raise WireError("stats/link: an unknown link state")
-    values, dropped = rec["values"], rec["dropped"]
-    latency = values[:, COUNTER_COLUMNS.index("latency_mean_s")]
-    others = np.delete(values, COUNTER_COLUMNS.index("latency_mean_s"), axis=1)
-    with np.errstate(invalid="ignore"):
-        if not (np.isfinite(others).all() and np.isfinite(dropped).all() and (others >= 0).all()
-                and (dropped >= 0).all() and not np.isinf(latency).any() and not (latency < 0).any()):
-            raise WireError("stats/link: a counter that is not a finite number >= 0")
-    states = tuple(LINK_STATES[c] for c in rec["state"].tolist())
-    return int(k), LinkSnapshot(float(t_s), src, dst, values.copy(), dropped.copy(), DROP_REASONS, states)
+    if len(_LINK_SETS) > 16:
+        _LINK_SETS.clear()
+    _LINK_SETS[key] = (src, dst)
+    return src, dst
+
+
+_LINK_SETS: dict[tuple[int, bytes], tuple[np.ndarray, np.ndarray]] = {}
 
 
 def unpack_link_total(payload: bytes) -> tuple[float, dict[str, Any]]:
