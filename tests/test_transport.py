@@ -588,6 +588,10 @@ def test_link_statistics_travel_as_the_emulators_counters_and_other_shapes_are_r
     for field in ("sent", "delivered", "bits_offered", "bits_delivered"):
         assert snap.totals[field] == counters["total"][field]
     assert snap.totals["dropped"] == sum(counters["total"]["dropped"].values()) > 0
+    # the in-process runtime's recording takes the same rows without the wire
+    local = LinkSnapshot.from_rows(3.0, rows, states)
+    assert local.names == snap.names and local.states == snap.states and local.totals == snap.totals
+    assert np.array_equal(local.values, snap.values, equal_nan=True) and np.array_equal(local.dropped, snap.dropped)
 
     good = pack_link_stats(300, 3.0, rows, states)
     head = LINK_STATS_HEAD.size

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import functools
 import math
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -84,6 +84,29 @@ class LinkSnapshot:
                                                                   "bits_delivered")}
         out["dropped"] = float(self.dropped.sum())
         return out
+
+    @classmethod
+    def from_rows(cls, t_s: float, rows: Sequence[Sequence[float]], states: Sequence[str] | None = None) -> LinkSnapshot:
+        """Build a snapshot from the emulator's :meth:`~usvfleet.netem.LinkEmulator.counter_rows` (and its
+        :meth:`~usvfleet.netem.LinkEmulator.link_state` values, in the same order): the cheap way.
+
+        Parameters
+        ----------
+        t_s : float
+            Simulation time (s).
+        rows : sequence of sequence of float
+            ``src, dst``, :data:`COUNTER_COLUMNS`, the drops in :data:`DROP_REASONS` order, per link.
+        states : sequence of str, optional
+            Each link's state.
+
+        Returns
+        -------
+        LinkSnapshot
+        """
+        c = len(COUNTER_COLUMNS)
+        a = np.asarray(rows, dtype=np.float64).reshape(len(rows), 2 + c + len(DROP_REASONS))
+        return cls(float(t_s), a[:, 0].astype(np.int64), a[:, 1].astype(np.int64), a[:, 2:2 + c], a[:, 2 + c:],
+                   DROP_REASONS, None if states is None else tuple(states))
 
     @classmethod
     def from_counters(cls, t_s: float, counters: Mapping[str, Any],

@@ -8,6 +8,7 @@ from pathlib import Path
 from usvfleet.config.scenario import Scenario
 from usvfleet.output.runviz import RunViz
 from usvfleet.viz.cli import ViewerOptions
+from usvfleet.viz.linkstats import LinkSnapshot
 
 
 class InprocViz:
@@ -28,8 +29,8 @@ class InprocViz:
         v = self.viz
         if v.state_due(t):
             v.state(k, t, plant.positions(), plant.psi, plant.leader_position(), links.link_state())
-        if v.link_stats_due(t):
-            v.link_stats(t, links.counters(), step=k)
+        if v.link_stats_due(t):  # the counters the plots take, as the fleet's link emulator sends them
+            v.link_stats(t, LinkSnapshot.from_rows(t, links.counter_rows(), list(links.link_state().values())), step=k)
 
     def on_trigger(self, k: int, t: float, vid: int, index) -> None:
         self.viz.trigger(t, vid, index, step=k)
