@@ -286,6 +286,28 @@ def test_progress_line_ends_with_the_runs_radio_totals(tmp_path):
     assert f"radio sent {total['sent']} ({total['bits_offered']} bit)" in lines[-1] and total["sent"] > 0
 
 
+def test_final_statistics_of_a_large_fleet_reach_the_summary(tmp_path):
+    """50 vessels that all see the leader: the link emulator's final statistics (the counters of 148 links,
+    longer than one Zenoh low-latency message may be: they used to be lost) arrive in parts, so the summary
+    has the run's radio counters and the launcher does not wait for them in vain."""
+    from usvfleet.config.formations import generate
+    from usvfleet.fleet.wire import MAX_MESSAGE_BYTES
+
+    scenario = tmp_path / "line50.toml"
+    sc = generate("line", 50, duration_s=1.0)
+    scenario.write_text(sc.to_toml())
+    out = tmp_path / "large"
+    proc = start_run(out, "--no-rrd", scenario=str(scenario), duration=1.0)
+    code, _, err = finish(proc)
+    assert code == 0, err[-3000:]
+    assert_no_leftovers(proc.pid)
+    summary = json.loads((out / "summary.json").read_text())
+    links = summary["network"]["links"]
+    assert len(links) == len(S.resolve(sc).vessels) + 2 * 49 and summary["network"]["total"]["sent"] > 0
+    assert len(json.dumps(summary["network"])) > MAX_MESSAGE_BYTES  # it needed parts
+    assert "link" in summary["processes"] and summary["malformed_stats"] == 0
+
+
 def test_paced_mode_reports_realtime_factor(tmp_path, monkeypatch):
     out = tmp_path / "paced"
     monkeypatch.setenv("USVFLEET_DEFAULTS", json.dumps({"fleet.trace_steps": True}))

@@ -673,3 +673,43 @@ def test_publisher_block_reliable_by_default(fleet_router: str) -> None:
         assert lossy.reliability == zenoh.Reliability.BEST_EFFORT
         assert str(strict.key_expr) == keys.cmd(0)
     assert session.is_closed()
+
+
+def test_long_final_statistics_travel_in_parts_and_come_back_whole(fleet_router: str) -> None:
+    """``stats/final/<name>`` longer than a message may be (Zenoh's low-latency transport does not fragment)
+    goes in parts through a real router; the launcher's assembler gives the whole payload back, and refuses
+    parts that do not belong together."""
+    from usvfleet.fleet.wire import FINAL_PART, MAX_MESSAGE_BYTES, FinalParts, WireError, final_parts
+
+    keys = Keys("parts")
+    short, long_ = b'{"name": "leader"}', json.dumps({"name": "link", "x": "y" * (5 * MAX_MESSAGE_BYTES)}).encode()
+    assert final_parts(short) == [(short, None)]
+    parts = final_parts(long_)
+    assert len(parts) == 6 and all(len(p) <= MAX_MESSAGE_BYTES for p, _ in parts)
+    got: queue.Queue = queue.Queue()
+    with open_session(client_config(fleet_router)) as sub_s, open_session(client_config(fleet_router)) as pub_s:
+        sub = sub_s.declare_subscriber(keys.stats("final/*"), lambda s: got.put(
+            (str(s.key_expr).rsplit("/", 1)[-1], s.payload.to_bytes(),
+             None if s.attachment is None else s.attachment.to_bytes())))
+        pub = pub_s.declare_publisher(keys.stats("final/link"))
+        deadline = time.monotonic() + 10.0
+        while not pub.matching_status.matching and time.monotonic() < deadline:
+            time.sleep(0.02)
+        for name, payload in (("link", long_), ("leader", short)):
+            for piece, att in final_parts(payload):
+                pub_s.put(keys.stats(f"final/{name}"), piece, attachment=att,
+                          congestion_control=zenoh.CongestionControl.BLOCK)
+        assembler, whole = FinalParts(), {}
+        for _ in range(len(parts) + 1):
+            name, payload, att = got.get(timeout=10.0)
+            out = assembler.add(name, payload, att)
+            if out is not None:
+                whole[name] = out
+        sub.undeclare()
+        pub.undeclare()
+    assert whole == {"link": long_, "leader": short}
+    bad = FinalParts()
+    assert bad.add("link", b"a", FINAL_PART.pack(0, 2)) is None
+    for att in (FINAL_PART.pack(1, 3), FINAL_PART.pack(2, 2), FINAL_PART.pack(0, 0), b"\0"):
+        with pytest.raises(WireError):
+            bad.add("link", b"b", att)

@@ -146,7 +146,9 @@ DEFAULTS: dict[str, Any] = {
     # longest wait (s) for the kernel to reap SIGKILLed process groups (D-state processes)
     "fleet.kill_wait_s": 5.0,
     # a process's wait (s) after publishing its final statistics before its session closes: without it
-    # they were lost under load (the link's network counters went missing from summary.json)
+    # they were lost under load (the link's network counters went missing from summary.json). Those of a
+    # large fleet (50 vessels) were also lost for another reason, their length: they now go in parts of
+    # fleet.wire.MAX_MESSAGE_BYTES
     "fleet.final_linger_s": 0.05,
     # one worker thread per Zenoh runtime in every fleet process: tens of processes
     # on two cores spend less time switching (50 vessels paced: 42 % fewer late commands)

@@ -50,7 +50,7 @@ from usvfleet.fleet.transport import (
     open_session,
     validate_endpoint,
 )
-from usvfleet.fleet.wire import TRIGGER, sender_of, unpack_link_total
+from usvfleet.fleet.wire import TRIGGER, FinalParts, WireError, sender_of, unpack_link_total
 from usvfleet.output.record import ROWS_FILE, RunRecorder, process_figures, write_summary
 from usvfleet.output.rundir import RunDirError, prepare_run_dir
 
@@ -138,6 +138,7 @@ class Collector:
         self.group = group
         self.received = 0  # samples this launcher received (its deliveries)
         self.clock_marks: dict[str, dict[str, float | int | None]] = {}
+        self._final_parts = FinalParts()
         self._subs = [
             session.declare_subscriber(keys.stats("final/*"), self._on_final),
             session.declare_subscriber(keys.stats("progress"), self._on_json("progress")),
@@ -186,9 +187,18 @@ class Collector:
 
     def _on_final(self, sample: zenoh.Sample) -> None:
         name = str(sample.key_expr).rsplit("/", 1)[-1]
-        data = parse_final(name, sample.payload.to_bytes(), self.n_vessels)
+        attachment = None if sample.attachment is None else sample.attachment.to_bytes()
         with self.lock:
             self.received += 1
+            try:  # a long one comes in parts (wire.final_parts)
+                payload = self._final_parts.add(name, sample.payload.to_bytes(), attachment)
+            except WireError:
+                self.malformed += 1
+                return
+        if payload is None:
+            return
+        data = parse_final(name, payload, self.n_vessels)
+        with self.lock:
             if data is None:
                 self.malformed += 1
             else:

@@ -33,6 +33,7 @@ from usvfleet.fleet.access import credentials_from_env, router_auth
 from usvfleet.fleet.supervisor import watch_parent
 from usvfleet.fleet.trace import StepTrace
 from usvfleet.fleet.transport import Inbox, Keys, client_config, data_config, publisher, wait_matching
+from usvfleet.fleet.wire import final_parts
 
 
 def add_process_args(ap: argparse.ArgumentParser) -> None:
@@ -202,8 +203,9 @@ class FleetProcess:
     def publish_final(self, stats: dict[str, Any]) -> None:
         """Publish this process's final figures (plus its CPU time and peak resident memory)."""
         stats = {**stats, **self.clock_figures(), "max_rss_mb": peak_rss_mb()}
-        self.session.put(self.keys.stats(f"final/{self.name}"), json.dumps(stats).encode(),
-                         congestion_control=zenoh.CongestionControl.BLOCK)
+        key = self.keys.stats(f"final/{self.name}")
+        for payload, part in final_parts(json.dumps(stats).encode()):  # a long one in parts (see wire)
+            self.session.put(key, payload, attachment=part, congestion_control=zenoh.CongestionControl.BLOCK)
         # let the final statistics leave before the session closes (a loaded router lost the link's)
         time.sleep(D.get("fleet.final_linger_s"))
 

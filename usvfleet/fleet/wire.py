@@ -97,7 +97,9 @@ stats/link         ``<QdHBB`` + records         k, t, links, counters per link, 
 stats/link/total   JSON                         ``{"t_s", "total": {...}}`` (the link emulator, every 0.5 s of
                                                 wall time, for the launcher's progress line; checked by
                                                 :func:`unpack_link_total`)
-stats/final/<name> JSON                         a process's final figures
+stats/final/<name> JSON                         a process's final figures; longer than
+                                                :data:`MAX_MESSAGE_BYTES`: in parts, attachment
+                                                ``<HH`` = part, parts (:func:`final_parts`)
 ================== ============================ ==========================================
 
 The link emulator charges each radio message the information bits its codec reads from the payload
@@ -147,6 +149,60 @@ TRIGGER = struct.Struct("<Qdii")
 
 class WireError(ValueError):
     """A payload does not have the layout of its key; the receiver counts it and drops it."""
+
+
+#: The longest payload sent as one message. Zenoh's low-latency transport (``fleet.zenoh_lowlatency``) does
+#: not fragment messages (eclipse-zenoh/zenoh#1087) and a long one can be lost without an error: the 53.7 kB
+#: final statistics of a 50-vessel link emulator never reached the launcher (they did with the low-latency
+#: transport off). Final statistics longer than this go in parts (:func:`final_parts`); the plant sends fewer
+#: frames per ``truth/frame`` message when a fleet's ticks are long.
+MAX_MESSAGE_BYTES = 16 * 1024
+#: attachment of a part of a ``stats/final/<name>`` message: part, parts
+FINAL_PART = struct.Struct("<HH")
+_MAX_FINAL_PARTS = 1024
+
+
+def final_parts(payload: bytes) -> list[tuple[bytes, bytes | None]]:
+    """``(payload, attachment)`` of each message of a ``stats/final/<name>``: the payload alone (no attachment)
+    up to :data:`MAX_MESSAGE_BYTES`, else parts of that size, each with its :data:`FINAL_PART` attachment."""
+    if len(payload) <= MAX_MESSAGE_BYTES:
+        return [(payload, None)]
+    pieces = [payload[o:o + MAX_MESSAGE_BYTES] for o in range(0, len(payload), MAX_MESSAGE_BYTES)]
+    if len(pieces) > _MAX_FINAL_PARTS:
+        raise ValueError(f"final statistics of {len(payload)} bytes: more than {_MAX_FINAL_PARTS} parts")
+    return [(piece, FINAL_PART.pack(k, len(pieces))) for k, piece in enumerate(pieces)]
+
+
+class FinalParts:
+    """Puts the parts of each process's ``stats/final/<name>`` back together (:func:`final_parts`)."""
+
+    def __init__(self) -> None:
+        self._parts: dict[str, tuple[int, dict[int, bytes]]] = {}
+
+    def add(self, name: str, payload: bytes, attachment: bytes | None) -> bytes | None:
+        """The whole payload once every part of ``name``'s message is in, else None.
+
+        Raises
+        ------
+        WireError
+            If the attachment is not a part of a message of at most the parts :func:`final_parts` makes, or
+            its count differs from the other parts' (that message is forgotten).
+        """
+        if attachment is None:
+            return payload
+        if len(attachment) != FINAL_PART.size:
+            raise WireError(f"stats/final/{name}: a part attachment of {len(attachment)} bytes")
+        k, count = FINAL_PART.unpack(attachment)
+        have_count, have = self._parts.get(name, (count, {}))
+        if not (0 <= k < count <= _MAX_FINAL_PARTS) or count != have_count:
+            self._parts.pop(name, None)
+            raise WireError(f"stats/final/{name}: part {k} of {count}")
+        have[k] = payload
+        if len(have) < count:
+            self._parts[name] = (count, have)
+            return None
+        self._parts.pop(name, None)
+        return b"".join(have[i] for i in range(count))
 
 
 @dataclass(frozen=True, slots=True)

@@ -44,7 +44,8 @@ from usvfleet.config.faults import FaultSchedule
 from usvfleet.config.scenario import n_steps_of
 from usvfleet.fleet.node import FleetProcess, add_process_args, peak_rss_mb, run_main
 from usvfleet.fleet.transport import LivenessWatcher, pack_f64, wait_matching
-from usvfleet.fleet.wire import CMD, CMD_SENSE_NEXT, pack_sensed, pack_stop_tick, pack_tick, sender_of
+from usvfleet.fleet.wire import (CMD, CMD_SENSE_NEXT, MAX_MESSAGE_BYTES, pack_sensed, pack_stop_tick, pack_tick, sender_of,
+                                 tick_size)
 from usvfleet.output.checkpoint import Periodic
 from usvfleet.output.record import ROWS_FILE, RunRecorder, write_summary
 
@@ -107,7 +108,10 @@ class PlantProcess:
         self.frame_period_s = float(D.get("viz.scalar_period_s"))
         self.next_frame_t = 0.0
         self.frames: list[bytes] = []  # due frames not published yet (viz.frames_per_message per message)
-        self.frames_per_message = max(1, int(D.get("viz.frames_per_message")))
+        # at most MAX_MESSAGE_BYTES a message (Zenoh's low-latency transport does not fragment): fewer frames
+        # to a message in a large fleet
+        self.frames_per_message = max(1, min(int(D.get("viz.frames_per_message")),
+                                             MAX_MESSAGE_BYTES // tick_size(fp.params.n)))
         self.frames_held_s = float(D.get("viz.batch_s"))  # longest wait of a frame for its batch (wall)
         self.frames_since = 0.0  # monotonic time of the first frame waiting
         self.pub_clock_phase = fp.publisher(keys.stats("clock"))
