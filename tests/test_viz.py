@@ -1026,3 +1026,18 @@ def test_viz_process_gives_each_frame_the_link_states_of_its_time() -> None:
     assert fp.counters.malformed == 0 and viz.snapshots == 3
     assert viz.frames == [(0.0, "delivering"), (0.05, "delivering"), (0.1, "delivering"), (0.15, "delivering"),
                           (0.2, "down"), (0.25, "down"), (0.3, "down"), (0.35, "down"), (0.4, "lossy"), (0.45, "lossy")]
+
+
+def test_drop_reasons_plotted_once_they_happen(tmp_path: Path) -> None:
+    """A drop reason gets its series with its first drop, from zero at the snapshot before; reasons that never
+    happen get none (a plot of flat zeros would bury the ones that matter)."""
+    rec = open_recording("usvfleet", recording_id_for("test-drops"), ViewerOptions(rrd=tmp_path / "d.rrd"))
+    lg = FleetLogger(rec, send_blueprint=False)
+    for k, (t, queued) in enumerate([(0.2, 0), (0.4, 0), (0.6, 2), (0.8, 3)]):
+        lg.log_link_stats(t, {"links": {"1->2": {"sent": 10 * k, "delivered": 10 * k - queued,
+                                                   "dropped": {"loss": 0, "queue": queued}}}}, step=20 * (k + 1))
+    close_recording(rec)
+    s = read_recording(tmp_path / "d.rrd")
+    assert "/network/drops/queue" in s.entity_paths and "/network/drops/loss" not in s.entity_paths
+    t, v = _scalar_rows(tmp_path / "d.rrd", "/network/drops/queue")
+    assert t.tolist() == pytest.approx([0.4, 0.6, 0.8]) and v == [[0.0], [2.0], [3.0]]

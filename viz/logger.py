@@ -331,11 +331,13 @@ class FleetLogger:
         self._senders: list[int] = []
         self._sender_matrix = np.zeros((0, 0))  # (links, senders): 1 where the link is the sender's
         self._drop_reasons: list[str] = []
+        self._drops_seen: set[str] = set()  # reasons with a drop so far: the ones with a series
         self._rows_of: tuple[Any, ...] = (None, None, None, None, False)  # _link_rows' answer for the last link set
         self._prev_drop_sum = np.zeros(0)  # each link's drops (all reasons) at the last snapshot
         self._prev_values = np.zeros((0, len(COUNTER_COLUMNS)))  # its counters then (NaN: unknown)
         self._prev_total: dict[str, float] = {}
         self._prev_link_t: float | None = None
+        self._prev_link_step = 0
 
     # ------------------------------------------------------------------ time
 
@@ -1352,8 +1354,22 @@ class FleetLogger:
                     self.buffer.add_rows(path, "scalars", t[rated], steps[rated], per_sender[:, f])
             self.buffer.add_rows(E.NET_QUEUE, "scalars", t, steps, values[:, :, LINK_COLUMN["queue_max"]])
             self.buffer.add_rows(E.NET_LATENCY, "scalars", t, steps, 1000.0 * values[:, :, LINK_COLUMN["latency_mean_s"]])
+            # a series per reason that has happened (nine flat zeros would bury the ones that matter), from
+            # zero at the snapshot before its first drop
             per_reason = dropped.sum(axis=1)
             for k, r in enumerate(self._drop_reasons):
+                if r not in self._drops_seen:
+                    first = np.flatnonzero(per_reason[:, k] > 0)
+                    if not len(first):
+                        continue
+                    self._drops_seen.add(r)
+                    self.rec.log(E.drops_path(r), rr.SeriesLines(names=[r]), static=True)
+                    f = int(first[0])
+                    t0, step0 = (t[f - 1], steps[f - 1]) if f > 0 else (self._prev_link_t, self._prev_link_step)
+                    if t0 is not None:
+                        self.buffer.add(E.drops_path(r), "scalars", float(t0), int(step0), [0.0])
+                    self.buffer.add_rows(E.drops_path(r), "scalars", t[f:], steps[f:], per_reason[f:, k:k + 1])
+                    continue
                 self.buffer.add_rows(E.drops_path(r), "scalars", t, steps, per_reason[:, k:k + 1])
         totals = [snap.totals for snap in snaps]
         for k, (total, (snap, step)) in enumerate(zip(totals, taken)):
@@ -1366,6 +1382,7 @@ class FleetLogger:
         self._prev_values = values[-1]
         self._prev_total = {f: float(v) for f, v in last.items() if isinstance(v, (int, float))}
         self._prev_link_t = float(t[-1])
+        self._prev_link_step = int(steps[-1])
         self.stats.link_frames += n_snaps
 
     def _log_totals(self, t: np.ndarray, steps: np.ndarray, dt: np.ndarray, totals: list[Mapping[str, Any]]) -> None:
@@ -1446,7 +1463,7 @@ class FleetLogger:
             link_colors.append(P.vessel_color(pair[0]) if pair and pair[0] > 0 else P.LEADER_PATH)
         for path in (E.NET_QUEUE, E.NET_LATENCY):
             rec.log(path, rr.SeriesLines(names=list(self._link_order), colors=link_colors), static=True)
-        for r in self._drop_reasons:
+        for r in self._drops_seen:
             rec.log(E.drops_path(r), rr.SeriesLines(names=[r]), static=True)
         for name, color in (("sent_per_s", P.TOTAL_SENT), ("delivered_per_s", P.TOTAL_DELIVERED),
                             ("bits_offered_per_s", P.TOTAL_SENT), ("bits_delivered_per_s", P.TOTAL_DELIVERED),
