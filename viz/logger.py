@@ -8,7 +8,15 @@ holds the caller for long and writes recordings that load fast:
   default) and the scalar plots every ``scalar_period_s`` (20 Hz); other truth
   frames are skipped after one comparison (:meth:`FleetLogger.state_due` lets
   a caller skip building them at all);
-* trigger events and text events are always logged, never decimated;
+* frames come one at a time (:meth:`FleetLogger.log_state`) or several
+  together (:meth:`FleetLogger.log_states`: their plots in a few array
+  operations); the map frames are drawn at the flush, all of them together;
+* trigger events and text events are always logged, never decimated; a map
+  frame draws the triggers and drops up to its own time, whatever came first;
+* link statistics come as the emulator's counters or a
+  :class:`viz.linkstats.LinkSnapshot` (several at once:
+  :meth:`FleetLogger.log_link_snapshots`); a drop reason gets its series with
+  its first drop;
 * rows are buffered per entity and sent with ``send_columns``
   (:class:`viz.columns.ColumnBuffer`): one chunk per entity per flush instead
   of one per ``rr.log`` call. Without a live sink the buffer is flushed when it
@@ -827,7 +835,9 @@ class FleetLogger:
         """Log ground truth at several plant steps (decimated): :meth:`log_state` for F frames at once.
 
         The plots of all the frames due are computed and buffered in a few
-        array operations; map frames are drawn one by one.
+        array operations; the map frames due are kept and drawn together at
+        the next flush (:meth:`_draw_map`; the live stream's packed map at
+        once, frame by frame).
 
         Parameters
         ----------
