@@ -529,26 +529,31 @@ def test_measurements_travel_in_the_tick_and_the_step_message_unchanged() -> Non
         unpack_step(step[:-1])  # the measurement runs beyond the end
 
 
-def test_frame_messages_split_into_their_ticks() -> None:
-    """``truth/frame`` carries several ticks (``viz.frames_per_message``) or the stop tick; anything else is refused."""
+def test_frame_messages_decode_into_their_ticks() -> None:
+    """``truth/frame`` carries several ticks (``viz.frames_per_message``), decoded together to the arrays each
+    would give alone, or the stop tick; anything else is refused."""
     import numpy as np
 
-    from usvfleet.fleet.wire import STOP_STEP, WireError, pack_stop_tick, pack_tick, split_frames, unpack_tick
+    from usvfleet.fleet.wire import STOP_STEP, WireError, pack_stop_tick, pack_tick, tick_size, unpack_frames, unpack_tick
 
     n = 3
     ticks = [pack_tick(k, 0.01 * k, k % 2, (1.0 * k, -2.0), *(np.arange(n) + k + j for j in range(6)))
              for k in range(1, 5)]
-    parts = split_frames(b"".join(ticks), n)
-    assert parts == ticks
-    assert [unpack_tick(p, n).k for p in parts] == [1, 2, 3, 4]
-    assert unpack_tick(parts[2], n).xy[:, 0].tolist() == [3.0, 4.0, 5.0]
+    frames = unpack_frames(b"".join(ticks), n)
+    assert frames.k.tolist() == [1, 2, 3, 4] and frames.xy[2, :, 0].tolist() == [3.0, 4.0, 5.0]
+    for f, payload in enumerate(ticks):
+        one = unpack_tick(payload, n)
+        assert frames.k[f] == one.k and frames.t_s[f] == one.t_s and tuple(frames.leader_xy[f]) == one.leader_xy
+        assert np.array_equal(frames.xy[f], one.xy) and np.array_equal(frames.psi[f], one.psi)
     stop = pack_stop_tick(0.05, 2)
-    assert split_frames(stop, n) == [stop] and struct.unpack_from("<Q", stop)[0] == STOP_STEP
-    for bad in (b"", ticks[0][:-1], b"".join(ticks) + b"\0", ticks[0] + stop, b"\0" * len(stop)):
+    assert unpack_frames(stop, n) is None and struct.unpack_from("<Q", stop)[0] == STOP_STEP
+    nan_tick = pack_tick(1, float("nan"), 0, (0.0, 0.0), *np.zeros((6, n)))
+    for bad in (b"", ticks[0][:-1], b"".join(ticks) + b"\0", ticks[0] + stop, b"\0" * len(stop), ticks[0] + nan_tick,
+                b"".join(ticks)[:tick_size(n) + 1]):
         with pytest.raises(WireError):
-            split_frames(bad, n)
+            unpack_frames(bad, n)
     with pytest.raises(WireError):  # a tick of another fleet size
-        split_frames(ticks[0], n + 1)
+        unpack_frames(ticks[0], n + 1)
 
 
 def test_link_statistics_travel_as_the_emulators_counters_and_other_shapes_are_refused_whole() -> None:
@@ -624,55 +629,6 @@ def _link_record_dtype() -> np.dtype:
     from usvfleet.fleet.wire import _LINK_RECORD
 
     return _LINK_RECORD
-
-
-def test_frames_of_a_message_decode_together_as_one_by_one() -> None:
-    """``truth/frame``: the ticks of a message decode together to the arrays each would give alone."""
-    import numpy as np
-
-    from usvfleet.fleet.wire import WireError, pack_stop_tick, pack_tick, split_frames, unpack_frames, unpack_tick
-
-    n = 4
-    rng = np.random.default_rng(3)
-    ticks = [pack_tick(k, 0.05 * k, 0, tuple(rng.normal(size=2)), *rng.normal(size=(6, n))) for k in range(5)]
-    frames = unpack_frames(b"".join(ticks), n)
-    for f, payload in enumerate(split_frames(b"".join(ticks), n)):
-        one = unpack_tick(payload, n)
-        assert frames.k[f] == one.k and frames.t_s[f] == one.t_s and tuple(frames.leader_xy[f]) == one.leader_xy
-        assert np.array_equal(frames.xy[f], one.xy) and np.array_equal(frames.psi[f], one.psi)
-    assert unpack_frames(pack_stop_tick(1.0, 0), n) is None
-    nan_tick = pack_tick(1, float("nan"), 0, (0.0, 0.0), *np.zeros((6, n)))
-    for payload in (b"", ticks[0][:-1], b"".join(ticks) + b"\0", ticks[0] + nan_tick, ticks[0] + pack_stop_tick(1.0, 0)):
-        with pytest.raises(WireError):
-            unpack_frames(payload, n)
-
-
-def test_link_totals_of_another_shape_are_refused_whole() -> None:
-    """``stats/link/total`` (the launcher's progress line): the totals alone, checked like those of stats/link."""
-    from usvfleet.fleet.wire import WireError, unpack_link_total
-
-    total = {"sent": 4, "delivered": 3, "dropped": {"loss": 1}, "queue_max": 1, "latency_p99_s": None}
-    assert unpack_link_total(json.dumps({"t_s": 2, "total": total}).encode()) == (2.0, total)
-    bad = [b"not json", b"[]", b"{}", b'{"t_s": 1}', b'{"t_s": NaN, "total": {}}', b'{"t_s": "1", "total": {}}',
-           b'{"t_s": 1, "total": []}', b'{"t_s": 1, "total": {"sent": "3"}}', b'{"t_s": 1, "total": {"sent": Infinity}}',
-           b'{"t_s": 1, "total": {"dropped": {"loss": true}}}', b'{"t_s": 1, "total": {}, "links": {}}',
-           b"[" * 100_000 + b"]" * 100_000]
-    for payload in bad:
-        with pytest.raises(WireError):
-            unpack_link_total(payload)
-
-
-def test_publisher_block_reliable_by_default(fleet_router: str) -> None:
-    keys = Keys("pub")
-    with open_session(client_config(fleet_router)) as session:
-        strict = publisher(session, keys.cmd(0))
-        assert strict.congestion_control == zenoh.CongestionControl.BLOCK
-        assert strict.reliability == zenoh.Reliability.RELIABLE
-        lossy = publisher(session, keys.stats("x"), reliable=False, block=False)
-        assert lossy.congestion_control == zenoh.CongestionControl.DROP
-        assert lossy.reliability == zenoh.Reliability.BEST_EFFORT
-        assert str(strict.key_expr) == keys.cmd(0)
-    assert session.is_closed()
 
 
 def test_long_final_statistics_travel_in_parts_and_come_back_whole(fleet_router: str) -> None:

@@ -295,19 +295,6 @@ def tick_size(n: int) -> int:
     return TICK_HEAD.size + 8 * (2 + 6 * n)
 
 
-def split_frames(payload: bytes, n: int) -> list[bytes]:
-    """The ticks of one ``truth/frame`` message (one or several, concatenated; or the stop tick alone).
-
-    Raises :class:`WireError` if the payload is not a whole number of ticks of ``n`` vessels.
-    """
-    size = tick_size(n)
-    if len(payload) == TICK_HEAD.size and tick_step(payload) == STOP_STEP:
-        return [payload]
-    if not payload or len(payload) % size:
-        raise WireError(f"frame message of {len(payload)} bytes for ticks of {size}")
-    return [payload[o : o + size] for o in range(0, len(payload), size)]
-
-
 @dataclass(frozen=True, slots=True)
 class Frames:
     """The ticks of one ``truth/frame`` message, in columns (what the viewer draws of them)."""
@@ -326,7 +313,7 @@ def unpack_frames(payload: bytes, n: int) -> Frames | None:
     Raises
     ------
     WireError
-        If the payload is not a whole number of ticks of ``n`` vessels (:func:`split_frames`), or a tick has
+        If the payload is not a whole number of ticks of ``n`` vessels, or a tick has
         a step of the end or a time that is not finite.
     """
     size = tick_size(n)
