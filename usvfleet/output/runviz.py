@@ -8,6 +8,7 @@ that both runtimes log the very same entities.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from pathlib import Path
 from typing import Any
@@ -81,6 +82,7 @@ class RunViz:
         self._last_frame_t = -math.inf
         self._pending: list[tuple[int, float, np.ndarray, np.ndarray, np.ndarray]] = []
         self._pending_link_state: dict[str, str] | None = None
+        self._pending_links: list[tuple[LinkSnapshot, int | None]] = []  # link_stats() kept likewise
         self.link_stats_period_s = float(defaults.get("viz.link_stats_period_s"))
         self.offsets = np.array([vp.offset_m for vp in self.fp.vessels])
         self.last_trigger: dict[int, float] = {}
@@ -158,6 +160,10 @@ class RunViz:
             self._log_pending()
 
     def _log_pending(self) -> None:
+        if self._pending_links:
+            snapshots, steps = zip(*self._pending_links)
+            self._pending_links = []
+            self.link_snapshots(list(snapshots), list(steps))
         if self._pending:
             ks, ts, xy, psi, leader = zip(*self._pending)
             self._pending = []
@@ -199,8 +205,12 @@ class RunViz:
         """The link emulator's cumulative counters (its ``counters()`` or a :class:`LinkSnapshot`)."""
         if not isinstance(counters, LinkSnapshot):  # once for every logger
             counters = LinkSnapshot.from_counters(t_s, counters)
-        for lg in self.loggers:
-            lg.log_link_stats(t_s, counters, step=step)
+        if counters.t_s != float(t_s):
+            counters = dataclasses.replace(counters, t_s=float(t_s))
+        # logged with the frames kept by state() (a few together, like the fleet's viz process does)
+        self._pending_links.append((counters, step))
+        if len(self._pending_links) >= self.frames_per_batch:
+            self._log_pending()
 
     def link_snapshots(self, snapshots: list[LinkSnapshot], steps: list[int | None]) -> None:
         """Several snapshots of the link counters at once, oldest first (the fleet's viz process)."""
