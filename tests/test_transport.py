@@ -631,6 +631,34 @@ def _link_record_dtype() -> np.dtype:
     return _LINK_RECORD
 
 
+def test_link_totals_of_another_shape_are_refused_whole() -> None:
+    """``stats/link/total`` (the launcher's progress line): the totals alone, checked like those of stats/link."""
+    from usvfleet.fleet.wire import WireError, unpack_link_total
+
+    total = {"sent": 4, "delivered": 3, "dropped": {"loss": 1}, "queue_max": 1, "latency_p99_s": None}
+    assert unpack_link_total(json.dumps({"t_s": 2, "total": total}).encode()) == (2.0, total)
+    bad = [b"not json", b"[]", b"{}", b'{"t_s": 1}', b'{"t_s": NaN, "total": {}}', b'{"t_s": "1", "total": {}}',
+           b'{"t_s": 1, "total": []}', b'{"t_s": 1, "total": {"sent": "3"}}', b'{"t_s": 1, "total": {"sent": Infinity}}',
+           b'{"t_s": 1, "total": {"dropped": {"loss": true}}}', b'{"t_s": 1, "total": {}, "links": {}}',
+           b"[" * 100_000 + b"]" * 100_000]
+    for payload in bad:
+        with pytest.raises(WireError):
+            unpack_link_total(payload)
+
+
+def test_publisher_block_reliable_by_default(fleet_router: str) -> None:
+    keys = Keys("pub")
+    with open_session(client_config(fleet_router)) as session:
+        strict = publisher(session, keys.cmd(0))
+        assert strict.congestion_control == zenoh.CongestionControl.BLOCK
+        assert strict.reliability == zenoh.Reliability.RELIABLE
+        lossy = publisher(session, keys.stats("x"), reliable=False, block=False)
+        assert lossy.congestion_control == zenoh.CongestionControl.DROP
+        assert lossy.reliability == zenoh.Reliability.BEST_EFFORT
+        assert str(strict.key_expr) == keys.cmd(0)
+    assert session.is_closed()
+
+
 def test_long_final_statistics_travel_in_parts_and_come_back_whole(fleet_router: str) -> None:
     """``stats/final/<name>`` longer than a message may be (Zenoh's low-latency transport does not fragment)
     goes in parts through a real router; the launcher's assembler gives the whole payload back, and refuses
