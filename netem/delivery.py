@@ -283,12 +283,18 @@ def _fate_row(ledger: LinkLedger, send_s: float, seq: int, bits: int, fate: str,
             "reason": reason, "deliver_s": deliver_s, "queue_delay_s": queue_delay_s}
 
 
+def _latency_mean_ns(histogram_ns: Mapping[int, int]) -> tuple[int, float]:
+    """Deliveries and their mean latency (ns; NaN without any) of a latency histogram: a few distinct step
+    multiples, so cheap (unlike the p99's sort)."""
+    count = sum(histogram_ns.values())
+    return count, (sum(k * n for k, n in histogram_ns.items()) / count if count else math.nan)
+
+
 def latency_stats(histogram_ns: Mapping[int, int]) -> dict[str, float | None]:
     """Mean and nearest-rank 99th percentile (s) of a latency histogram in ns."""
-    count = sum(histogram_ns.values())
+    count, mean_ns = _latency_mean_ns(histogram_ns)
     if count == 0:
         return {"latency_mean_s": None, "latency_p99_s": None}
-    mean_ns = sum(k * n for k, n in histogram_ns.items()) / count
     rank = math.ceil(0.99 * count)
     cumulative = 0
     p99_ns = 0
@@ -320,9 +326,7 @@ def link_counters(ledger: LinkLedger, transmitter: Transmitter) -> dict[str, Any
 def counter_row(ledger: LinkLedger, transmitter: Transmitter) -> tuple[float, ...]:
     """One link's cumulative counters as numbers: ``src, dst``, then :data:`COUNTER_COLUMNS`, then the drops
     in :data:`DROP_REASONS` order; ``latency_mean_s`` is NaN before the first delivery."""
-    histogram = ledger.latency_ns
-    count = sum(histogram.values())  # a few distinct step multiples: cheap, unlike the p99's sort
-    mean_s = sum(k * n for k, n in histogram.items()) / count * 1e-9 if count else math.nan
+    mean_s = _latency_mean_ns(ledger.latency_ns)[1] * 1e-9
     dropped = ledger.dropped
     return (ledger.src, ledger.dst, ledger.sent, ledger.delivered, ledger.bits_offered, ledger.bits_delivered, mean_s,
             transmitter.queue_max, *(dropped[r] for r in DROP_REASONS))

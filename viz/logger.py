@@ -46,7 +46,6 @@ All public methods are thread-safe.
 
 from __future__ import annotations
 
-import dataclasses
 import functools
 import math
 import re
@@ -1263,7 +1262,7 @@ class FleetLogger:
         Parameters
         ----------
         t_s : float
-            Simulation time of the snapshot (s).
+            Simulation time of the counters (s); a :class:`~usvfleet.viz.linkstats.LinkSnapshot` carries its own.
         counters : dict or LinkSnapshot
             Cumulative counters, as the link emulator's ``counters()``
             (``{"links": {"i->j": {"sent": int, "delivered": int, "dropped":
@@ -1287,8 +1286,6 @@ class FleetLogger:
         if not self.enabled:
             return
         snap = counters if isinstance(counters, LinkSnapshot) else LinkSnapshot.from_counters(t_s, counters)
-        if float(t_s) != snap.t_s:
-            snap = dataclasses.replace(snap, t_s=float(t_s))
         self.log_link_snapshots([snap], [step])
 
     def log_link_snapshots(self, snapshots: Sequence[LinkSnapshot], steps: Sequence[int | None]) -> None:

@@ -120,8 +120,8 @@ import functools
 import json
 import math
 import struct
-from dataclasses import dataclass
 from collections.abc import Sequence
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -465,7 +465,7 @@ def unpack_link_stats(payload: bytes, n: int) -> tuple[int, LinkSnapshot]:
     if not math.isfinite(t_s) or k == STOP_STEP:
         raise WireError(f"stats/link: step {k} at t = {t_s}")
     rec = np.frombuffer(payload, dtype=_LINK_RECORD, offset=LINK_STATS_HEAD.size)
-    src, dst = _checked_links(payload[LINK_STATS_HEAD.size:], links, n)
+    src, dst = _checked_links(rec, n)
     if (rec["state"] >= len(LINK_STATES)).any():
         raise WireError("stats/link: an unknown link state")
     values, dropped = rec["values"], rec["dropped"]
@@ -483,10 +483,10 @@ _COUNT_COLUMNS = np.array([k for k, name in enumerate(COUNTER_COLUMNS) if name !
 _LATENCY_COLUMN = COUNTER_COLUMNS.index("latency_mean_s")
 
 
-def _checked_links(records: bytes, links: int, n: int) -> tuple[np.ndarray, np.ndarray]:
+def _checked_links(rec: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
     """The senders and receivers of ``stats/link`` records, checked (and kept for the next message: a run's
     snapshots all have the same links)."""
-    rec = np.frombuffer(records, dtype=_LINK_RECORD)
+    links = len(rec)
     key = (n, rec[["src", "dst"]].tobytes())
     known = _LINK_SETS.get(key)
     if known is not None:

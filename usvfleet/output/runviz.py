@@ -8,7 +8,6 @@ that both runtimes log the very same entities.
 
 from __future__ import annotations
 
-import dataclasses
 import math
 from pathlib import Path
 from typing import Any
@@ -202,11 +201,10 @@ class RunViz:
         return False
 
     def link_stats(self, t_s: float, counters: dict[str, Any] | LinkSnapshot, step: int | None = None) -> None:
-        """The link emulator's cumulative counters (its ``counters()`` or a :class:`LinkSnapshot`)."""
+        """The link emulator's cumulative counters at ``t_s`` (its ``counters()``, or a :class:`LinkSnapshot`,
+        which carries its own time)."""
         if not isinstance(counters, LinkSnapshot):  # once for every logger
             counters = LinkSnapshot.from_counters(t_s, counters)
-        if counters.t_s != float(t_s):
-            counters = dataclasses.replace(counters, t_s=float(t_s))
         # logged with the frames kept by state() (a few together, like the fleet's viz process does)
         self._pending_links.append((counters, step))
         if len(self._pending_links) >= self.frames_per_batch:

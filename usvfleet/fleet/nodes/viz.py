@@ -37,8 +37,8 @@ from usvfleet.config import defaults
 from usvfleet.fleet.node import FleetProcess, add_process_args, run_main
 from usvfleet.fleet.wire import TRIGGER, Frames, WireError, sender_of, unpack_frames, unpack_link_stats
 from usvfleet.output.checkpoint import Periodic
-from usvfleet.viz.linkstats import LinkSnapshot
 from usvfleet.viz.cli import ViewerOptions, add_viewer_args
+from usvfleet.viz.linkstats import LinkSnapshot
 
 
 def viz_argv(viewer_args: argparse.Namespace | None, out: Path) -> list[str] | None:
