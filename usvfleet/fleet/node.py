@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import signal
 import sys
 import threading
@@ -228,6 +229,41 @@ class FleetProcess:
             if extra is not self.session:
                 extra.close()
         self.session.close()
+
+
+#: Where Linux shows (and takes) the nice value of a process's scheduling autogroup.
+AUTOGROUP = Path("/proc/self/autogroup")
+
+
+def lower_cpu_priority(increment: int, autogroup: Path = AUTOGROUP) -> int | None:
+    """Lower this process's CPU priority by ``increment`` nice levels; the nice value in effect, or None.
+
+    Where the kernel groups processes by session (``CONFIG_SCHED_AUTOGROUP``,
+    on by default in most distributions' kernels), the scheduler first shares
+    the CPU between session groups with the weight of the *group's* nice value,
+    and a process's own nice value only orders it against the other processes
+    of its session. Every fleet process leads a session of its own (its own
+    process group, signalled as one), so ``os.nice`` alone changes nothing
+    against the other fleet processes: the group's nice is raised as well. Raising it needs no privilege
+    (lowering does); the kernel refuses a change within 100 ms of the last
+    one by any process without ``CAP_SYS_ADMIN`` (``EAGAIN``), so it is tried
+    a few times.
+    """
+    try:
+        nice = os.nice(increment)
+    except OSError:
+        return None
+    if not autogroup.exists() or increment <= 0 or os.getsid(0) != os.getpid():
+        return nice  # no autogroups, or a session shared with others (it would lower them too)
+    for attempt in range(4):
+        try:
+            autogroup.write_text(f"{nice}\n")
+            return nice
+        except BlockingIOError:
+            time.sleep(0.11 * (attempt + 1))
+        except OSError:
+            return nice
+    return nice
 
 
 def peak_rss_mb() -> float | None:

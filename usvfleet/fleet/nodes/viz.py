@@ -26,7 +26,6 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import os
 import queue
 import struct
 from pathlib import Path
@@ -34,7 +33,7 @@ from pathlib import Path
 import numpy as np
 
 from usvfleet.config import defaults
-from usvfleet.fleet.node import FleetProcess, add_process_args, run_main
+from usvfleet.fleet.node import FleetProcess, add_process_args, lower_cpu_priority, run_main
 from usvfleet.fleet.wire import TRIGGER, Frames, WireError, sender_of, unpack_frames, unpack_link_stats
 from usvfleet.output.checkpoint import Periodic
 from usvfleet.viz.cli import ViewerOptions, add_viewer_args
@@ -52,10 +51,8 @@ def main(argv: list[str] | None = None) -> int:
     add_process_args(ap)
     add_viewer_args(ap)
     args = ap.parse_args(argv)
-    try:  # lower priority first: everything after this competes with the clock's processes
-        os.nice(int(defaults.get("viz.nice")))
-    except OSError:
-        pass
+    # lower priority first: everything after this competes with the clock's processes
+    lower_cpu_priority(int(defaults.get("viz.nice")))
     # truth frames are the inbox's one subscription (a FIFO channel it waits on); triggers, link statistics
     # and events are polled each time it wakes: no Python on Zenoh's network thread, no GIL contention
     fp = FleetProcess("viz", args, subscriptions=1)
