@@ -131,12 +131,12 @@ def bench(n: int, steps: int, dt: float, out_dir: Path) -> dict[str, float]:
 def paper_inputs() -> list[tuple[float, tuple]]:
     """What a viz process gets in a paper run, in order, as ``(t_s, sample)`` with ``sample`` the
     ``(kind, key, payload, attachment)`` of its inbox: ``truth/frame`` messages of ``viz.frames_per_message``
-    ticks at the plant's rule, ``stats/link`` every ``viz.link_stats_period_s``, ``stats/trigger/<i>`` and
-    ``events``; captured from the in-process runtime and put in the fleet's wire form."""
+    ticks at the plant's rule, ``stats/link`` every ``viz.link_stats_period_s``, the plant's ``stats/triggers`` (just before each
+    frame message) and ``events``; captured from the in-process runtime and put in the fleet's wire form."""
     from usvfleet.config import defaults as D
     from usvfleet.config import scenario as S
     from usvfleet.fleet.transport import Keys
-    from usvfleet.fleet.wire import TRIGGER, pack_link_stats, pack_tick
+    from usvfleet.fleet.wire import pack_link_stats, pack_tick, pack_triggers
     from usvfleet.inproc import simulate
 
     keys = Keys("bench-paper")
@@ -146,6 +146,14 @@ def paper_inputs() -> list[tuple[float, tuple]]:
     per_message = int(D.get("viz.frames_per_message"))
     next_t = {"link": 0.0, "frame": 0.0}
     frames: list[bytes] = []
+    triggers: list[tuple[int, float, int, int, int]] = []
+
+    def flush_frames(t: float) -> None:
+        items.extend((t, ("trigger", keys.stats("triggers"), m, None)) for m in pack_triggers(triggers))
+        triggers.clear()
+        if frames:
+            items.append((t, ("tick", keys.truth("frame"), b"".join(frames), None)))
+            frames.clear()
 
     def on_step(k, t, plant, links) -> None:
         if t >= next_t["frame"] - 1e-9:  # the plant's rule (usvfleet.fleet.nodes.plant)
@@ -155,8 +163,7 @@ def paper_inputs() -> list[tuple[float, tuple]]:
             frames.append(pack_tick(k, t, 0, tuple(plant.leader_position()), xy[:, 0], xy[:, 1], plant.psi, zeros,
                                     zeros, zeros))
             if len(frames) >= per_message:
-                items.append((t, ("tick", keys.truth("frame"), b"".join(frames), None)))
-                frames.clear()
+                flush_frames(t)
         if t + 1e-9 >= next_t["link"]:
             next_t["link"] = t + link_period_s
             payload = pack_link_stats(k, t, links.counter_rows(), list(links.link_state().values()))
@@ -164,14 +171,14 @@ def paper_inputs() -> list[tuple[float, tuple]]:
 
     def on_trigger(k, t, vid, index) -> None:
         ix, iy = (0, 0) if index is None else index
-        items.append((t, ("trigger", keys.stats(f"trigger/{vid}"), TRIGGER.pack(k, t, ix, iy), None)))
+        triggers.append((k, t, vid, ix, iy))  # the plant passes them on with its next frame message
 
     def on_event(t, text) -> None:
         items.append((t, ("event", keys.events, json.dumps({"t_s": t, "text": text, "level": "WARN"}).encode(), None)))
 
     simulate(S.load("paper"), on_step=on_step, on_trigger=on_trigger, on_event=on_event)
-    if frames:
-        items.append((items[-1][0], ("tick", keys.truth("frame"), b"".join(frames), None)))
+    if frames or triggers:
+        flush_frames(items[-1][0])
     return items
 
 

@@ -50,13 +50,13 @@ def test_vessel_permissions_are_its_own_keys_only():
     p = k.permissions("vessel-2", N)
     assert p["subscribe"] == [k.step(2)]
     assert p["query"] == [k.sense(2)]
-    assert set(p["publish"]) == {k.radio_tx(2), k.cmd(2), k.stats("trigger/2"), k.stats("final/vessel-2")}
+    assert set(p["publish"]) == {k.radio_tx(2), k.cmd(2), k.stats("final/vessel-2")}
     for cap in ("subscribe", "query"):
         for key in (k.truth(), k.truth("tick"), k.step(3), k.step(0), k.sense(3), k.radio_tx_all, k.cmd_all,
                     k.all, k.stats()):
             assert not k.allowed("vessel-2", N, cap, key), (cap, key)
     for key in (k.radio_tx(3), k.cmd(3), k.cmd(0), k.truth("tick"), k.step(2), k.step(3),
-                k.stats("final/vessel-3")):
+                k.stats("final/vessel-3"), k.stats("triggers")):  # its trigger events ride on its commands
         assert not k.allowed("vessel-2", N, "publish", key), key
     # only the plant publishes truth, only the link emulator delivers
     for name in Keys.participants(N):
@@ -254,11 +254,12 @@ def test_direct_data_path_listeners_enforce_each_rule(tmp_path):
 
 def _fuzz_keys(k: Keys) -> list[str]:
     """Every key of a run that carries data (radio, commands, clock, on-board, truth, statistics)."""
-    out = [k.truth("tick"), k.stats("progress"), k.stats("link"), k.stats("link/total"), k.stats("clock"), k.events,
+    out = [k.truth("tick"), k.stats("progress"), k.stats("link"), k.stats("link/total"), k.stats("clock"),
+           k.stats("triggers"), k.events,
            k.control_net,
            k.radio_tx(0), k.cmd(0), k.step(0)]
     for i in range(1, N + 1):
-        out += [k.radio_tx(i), k.cmd(i), k.step(i), k.sense(i), k.stats(f"trigger/{i}"), k.stats(f"final/vessel-{i}")]
+        out += [k.radio_tx(i), k.cmd(i), k.step(i), k.sense(i), k.stats(f"final/vessel-{i}")]
     out += [k.stats(f"final/{n}") for n in ("link", "leader", "viz")]
     return out
 

@@ -251,9 +251,9 @@ def test_malformed_radio_payload_is_counted_and_dropped(tmp_path, data_path):
             pub = s.declare_publisher(keys.cmd(3))
             wait_for(lambda: pub.matching_status.matching, 10, "the plant's command subscription")
             # a faulty vessel's commands: not finite / announcing more than one transmission / unknown flags
-            pub.put(CMD.pack(10**9, float("nan"), 0.0, 0, 0))
-            pub.put(CMD.pack(10**9 + 1, 0.0, 0.0, 7, 0))
-            pub.put(CMD.pack(10**9 + 2, 0.0, 0.0, 0, 0x80))
+            pub.put(CMD.pack(10**9, float("nan"), 0.0, 0, 0, 0, 0))
+            pub.put(CMD.pack(10**9 + 1, 0.0, 0.0, 7, 0, 0, 0))
+            pub.put(CMD.pack(10**9 + 2, 0.0, 0.0, 0, 0x80, 0, 0))
             time.sleep(0.5)
         code, _, err = finish(proc)
     finally:
@@ -532,6 +532,10 @@ def test_fleet_run_records_a_rerun_recording(lockstep_runs):
     summary = json.loads((out / "summary.json").read_text())
     assert rec.trigger_events == sum(summary[str(i)]["triggers"] for i in range(1, 6))
     assert rec.triggers_per_vessel == {i: summary[str(i)]["triggers"] for i in range(1, 6)}
+    # the events rode on the commands: the plant passed every one on, and no vessel sent any itself
+    assert json.loads((out / "plant.json").read_text())["trigger_events"] == rec.trigger_events
+    assert not [k for i in range(1, 6) for k in summary["processes"][f"vessel-{i}"]["declared_keys"] if "/stats/" in k
+                and not k.endswith(f"/stats/final/vessel-{i}")]
     assert rec.sim_time_min_s == 0.0 and rec.sim_time_max_s >= 9.5
     for entity in ("/map/earth/vessels", "/map/earth/leader", "/errors/norm", "/distances/actual", "/events"):
         assert entity in rec.entity_paths

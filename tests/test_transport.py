@@ -13,6 +13,7 @@ import threading
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 import zenoh
 from conftest import assert_gone, wait_log, write_script
@@ -644,6 +645,23 @@ def test_link_totals_of_another_shape_are_refused_whole() -> None:
     for payload in bad:
         with pytest.raises(WireError):
             unpack_link_total(payload)
+
+
+def test_trigger_events_travel_in_batches_and_bad_batches_are_refused_whole() -> None:
+    from usvfleet.fleet.wire import MAX_MESSAGE_BYTES, TRIGGER, WireError, pack_triggers, unpack_triggers
+
+    assert pack_triggers([]) == []
+    events = [(k, k * 0.01, 1 + k % 50, k % 16, -(k % 7)) for k in range(2000)]
+    messages = pack_triggers(events)
+    assert len(messages) == -(-2000 * TRIGGER.size // (MAX_MESSAGE_BYTES // TRIGGER.size * TRIGGER.size))
+    assert all(0 < len(m) <= MAX_MESSAGE_BYTES for m in messages)
+    assert [e for m in messages for e in unpack_triggers(m, 50)] == events  # in order, bit for bit
+    good = messages[0][: 3 * TRIGGER.size]
+    bad = [b"", good[:-1], good + b"\0", TRIGGER.pack(1, math.nan, 1, 0, 0), TRIGGER.pack(1, -0.01, 1, 0, 0),
+           good + TRIGGER.pack(1, math.inf, 1, 0, 0), TRIGGER.pack(1, 0.0, 0, 0, 0), good + TRIGGER.pack(1, 0.0, 51, 0, 0)]
+    for payload in bad:
+        with pytest.raises(WireError):
+            unpack_triggers(payload, 50)
 
 
 def test_publisher_block_reliable_by_default(fleet_router: str) -> None:

@@ -942,7 +942,7 @@ def test_viz_process_counts_and_drops_malformed_samples(tmp_path: Path) -> None:
     from usvfleet.config import scenario as S
     from usvfleet.config.builder import build_link_model, radio_links
     from usvfleet.fleet.nodes.viz import _Intake
-    from usvfleet.fleet.wire import TRIGGER, pack_link_stats, pack_tick
+    from usvfleet.fleet.wire import TRIGGER, pack_link_stats, pack_tick, pack_triggers
     from usvfleet.output.runviz import RunViz
     from usvfleet.viz.cli import ViewerOptions
 
@@ -960,8 +960,11 @@ def test_viz_process_counts_and_drops_malformed_samples(tmp_path: Path) -> None:
             return pack_link_stats(k, t, model.counter_rows(), list(model.link_state().values()))
 
         items = [
-            ("trigger", "usvfleet/r/stats/trigger/2", TRIGGER.pack(3, math.inf, 1, 2), None),
-            ("trigger", "usvfleet/r/stats/trigger/2", TRIGGER.pack(3, 0.03, 1, 2), None),
+            # a batch with one bad event is refused whole (the good one with it is not logged)
+            ("trigger", "usvfleet/r/stats/triggers", TRIGGER.pack(3, 0.03, 2, 1, 2) + TRIGGER.pack(3, math.inf, 2, 1, 2),
+             None),
+            ("trigger", "usvfleet/r/stats/triggers", pack_triggers([(3, 0.03, 2, 1, 2)])[0], None),
+            ("trigger", "usvfleet/r/stats/triggers", TRIGGER.pack(3, 0.03, n + 1, 1, 2), None),  # no such vessel
             ("event", "usvfleet/r/events", b'{"t_s": "inf", "text": "x"}', None),
             ("event", "usvfleet/r/events", b'{"t_s": 0.5, "text": "fine"}', None),
             ("tick", "usvfleet/r/truth/frame", frame(math.nan), None),
@@ -971,12 +974,12 @@ def test_viz_process_counts_and_drops_malformed_samples(tmp_path: Path) -> None:
             ("link", "usvfleet/r/stats/link", stats(10, 0.1), None),
             ("link", "usvfleet/r/stats/link", stats(10, 0.2)[:-1], None),  # truncated
             ("link", "usvfleet/r/stats/link", stats(5, 0.05), None),  # earlier than the last one
-            ("trigger", "usvfleet/r/stats/trigger/2", _struct.pack("<Q", 1), None),
+            ("trigger", "usvfleet/r/stats/triggers", _struct.pack("<Q", 1), None),
         ]
         intake = _Intake(viz, fp)
         intake.take(items)
         assert not intake.done
-        assert fp.counters.malformed == 8
+        assert fp.counters.malformed == 9
         assert viz.log.stats.triggers == 1 and viz.log.stats.states_in == 2 and viz.log.stats.link_in == 1
     finally:
         viz.close()

@@ -20,7 +20,6 @@ import argparse
 import json
 import math
 import os
-import struct
 import subprocess
 import sys
 import threading
@@ -50,7 +49,7 @@ from usvfleet.fleet.transport import (
     open_session,
     validate_endpoint,
 )
-from usvfleet.fleet.wire import TRIGGER, FinalParts, WireError, sender_of, unpack_link_total
+from usvfleet.fleet.wire import FinalParts, WireError, unpack_link_total, unpack_triggers
 from usvfleet.output.record import ROWS_FILE, RunRecorder, process_figures, write_summary
 from usvfleet.output.rundir import RunDirError, prepare_run_dir
 
@@ -143,7 +142,7 @@ class Collector:
             session.declare_subscriber(keys.stats("final/*"), self._on_final),
             session.declare_subscriber(keys.stats("progress"), self._on_json("progress")),
             session.declare_subscriber(keys.stats("link/total"), self._on_json("link")),
-            session.declare_subscriber(keys.stats("trigger/*"), self._on_trigger),
+            session.declare_subscriber(keys.stats("triggers"), self._on_trigger),
             session.declare_subscriber(keys.stats("clock"), self._on_clock),
         ]
 
@@ -235,20 +234,20 @@ class Collector:
         return cb
 
     def _on_trigger(self, sample: zenoh.Sample) -> None:
-        # every trigger instant as it happens: a vessel that dies (a scheduled kill, a crash) sends no
-        # final figures, and its trigger instants until then come from here
-        vid = sender_of(str(sample.key_expr))
+        # every trigger instant as the plant passes it on: a vessel that dies (a scheduled kill, a crash)
+        # sends no final figures, and its trigger instants until then come from here
         try:
-            _k, t, _ix, _iy = TRIGGER.unpack(sample.payload.to_bytes())
-        except struct.error:
-            vid = None
+            events = unpack_triggers(sample.payload.to_bytes(), self.n_vessels)
+        except WireError:
+            events = None
         with self.lock:
             self.received += 1
-            if vid is None or not 1 <= vid <= self.n_vessels or not math.isfinite(t):
+            if events is None:  # refused whole
                 self.malformed += 1
                 return
-            self.triggers += 1
-            self.trigger_times.setdefault(vid, []).append(float(t))
+            self.triggers += len(events)
+            for _k, t, vid, _ix, _iy in events:
+                self.trigger_times.setdefault(vid, []).append(float(t))
 
     def close(self) -> None:
         for s in self._subs:

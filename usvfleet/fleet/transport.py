@@ -775,8 +775,9 @@ class Keys:
         -----
         A vessel subscribes only to its own step message (its on-board data and
         the deliveries addressed to it), queries only its own sensing, and
-        publishes only its own transmissions, commands, trigger events and final
-        statistics. Only the plant publishes truth and serves sensing; only the
+        publishes only its own transmissions, commands (which carry its trigger
+        events) and final statistics. Only the plant publishes truth and the trigger
+        events it took from the commands, and serves sensing; only the
         link emulator publishes step messages (deliveries); every participant
         publishes only its own final statistics and holds only its own
         liveliness token.
@@ -786,7 +787,8 @@ class Keys:
                "publish": [self.stats(f"final/{name}")]}
         if name == "plant":
             table = {
-                "publish": [self.truth(), self.stats("progress"), self.stats("clock"), self.events],
+                "publish": [self.truth(), self.stats("progress"), self.stats("clock"), self.stats("triggers"),
+                            self.events],
                 "subscribe": [self.cmd_all], "serve": [self._k("sense", "*")], "watch": [self._k("alive", "**")],
             }
         elif name == "link":
@@ -803,12 +805,12 @@ class Keys:
             if not 1 <= v <= n:
                 raise ValueError(f"no vessel {v} in a run of {n} vessels")
             table = {
-                "publish": [self.radio_tx(v), self.cmd(v), self.stats(f"trigger/{v}")],
+                "publish": [self.radio_tx(v), self.cmd(v)],
                 "subscribe": [self.step(v)],
                 "query": [self.sense(v)],
             }
         elif name == "viz":
-            table = {"subscribe": [self.truth("frame"), self.stats("trigger/*"), self.stats("link"), self.events]}
+            table = {"subscribe": [self.truth("frame"), self.stats("triggers"), self.stats("link"), self.events]}
         elif name == "launcher":
             # serves the scenario to the launchers of other hosts (--fetch-scenario) and fetches it there
             table = {"publish": [self.events], "subscribe": [self.stats()], "watch": [self._k("alive", "**")],

@@ -73,9 +73,11 @@ step/<i>, i >= 1   ``<Qd4dHH`` + measurement    k, t, u, v, r, psi of vessel i, 
                                                 then the s bytes; then m times ``<HH`` sender, length +
                                                 payload bytes, in the step's delivery order
 step/0             ``<Qd``                      k, t (the leader's clock, at its broadcast steps)
-cmd/<i>, i >= 1    ``<QddIB``                   k, u_r, r_r (otter model: tau_X N, tau_N N m), radio tx count
+cmd/<i>, i >= 1    ``<QddIBii``                 k, u_r, r_r (otter model: tau_X N, tau_N N m), radio tx count
                                                 of vessel i at step k (at most N: the index and requests),
-                                                flags (bit 0: it senses at step k+1 for certain)
+                                                flags (bit 0: it senses at step k+1 for certain; bit 1: it
+                                                triggered at step k), the trigger's index pair (x, y; raw
+                                                strategy and no trigger: 0, 0)
 sense/<i>          reply f64 x 2 (n_i + l_i)    body-frame neighbour offsets then the leader's (m)
 radio/tx/<i>       codec bytes                  the index pair (2 bytes), or a change-code message
                                                 (1 or 2 bytes: 1, 3 or 10 information bits, an end
@@ -86,7 +88,11 @@ radio/tx/<i>       codec bytes                  the index pair (2 bytes), or a c
                                                 its broadcast, or empty when it has none; attachment
                                                 ``<QQ`` = step of sending, step of its next broadcast
                                                 (``n_steps``: none)
-stats/trigger/<i>  ``<Qdii``                    k, t, index x, index y (raw strategy: 0, 0)
+stats/triggers     ``<QdHii`` x count           the plant: the trigger events of the commands it took since its
+                                                last such message (k, t, vessel, index x, index y), in the
+                                                order taken, sent just before each ``truth/frame`` message
+                                                (and at the end); at most :data:`MAX_MESSAGE_BYTES` each
+                                                (:func:`pack_triggers`, :func:`unpack_triggers`)
 stats/clock        JSON                         ``{"phase": "start" | "stop", "steps": ...}`` (the plant)
 stats/link         ``<QdHBB`` + records         k, t, links, counters per link, drop reasons; per link
                                                 ``<HHB`` sender, receiver, state (:data:`LINK_STATES`), the
@@ -135,16 +141,21 @@ TICK_HEAD = struct.Struct("<QdI")
 STEP_HEAD = struct.Struct("<Qd4dHH")
 LEADER_STEP = struct.Struct("<Qd")
 DELIVERY = struct.Struct("<HH")  # sender, payload length
-CMD = struct.Struct("<QddIB")
+CMD = struct.Struct("<QddIBii")
 #: bit of a command's flags: the vessel senses at the next step for certain (the plant measures for it in advance)
 CMD_SENSE_NEXT = 1
+#: bit of a command's flags: the vessel triggered at its step (the command carries the index pair it sent)
+CMD_TRIGGERED = 2
+#: every flag a command may carry
+CMD_FLAGS = CMD_SENSE_NEXT | CMD_TRIGGERED
 #: a step message's measurement length meaning "no measurement attached"
 NO_MEASUREMENT = 0xFFFF
 SENSED_COUNT = struct.Struct("<H")  # measurements in a tick
 SENSED_ENTRY = struct.Struct("<HH")  # vessel, measurement length (bytes)
 STEP = struct.Struct("<Q")
 LEADER_TX = struct.Struct("<QQ")  # the leader's radio/tx/0 attachment: step of sending, its next broadcast step
-TRIGGER = struct.Struct("<Qdii")
+#: one trigger event of ``stats/triggers``: step, time (s), vessel, index x, index y
+TRIGGER = struct.Struct("<QdHii")
 
 
 class WireError(ValueError):
@@ -376,6 +387,29 @@ def unpack_step(payload: bytes) -> tuple[int, float, float, float, float, float,
     if pos != len(payload):
         raise WireError(f"{len(payload) - pos} trailing bytes in a step message")
     return k, t, u, v, r, psi, deliveries, sensed
+
+
+def pack_triggers(events: Sequence[tuple[int, float, int, int, int]]) -> list[bytes]:
+    """Messages of ``stats/triggers`` for trigger events ``(k, t_s, vessel, ix, iy)``, in order: as few as fit
+    :data:`MAX_MESSAGE_BYTES` each (none for no events)."""
+    per_message = MAX_MESSAGE_BYTES // TRIGGER.size
+    return [b"".join(TRIGGER.pack(*e) for e in events[i : i + per_message])
+            for i in range(0, len(events), per_message)]
+
+
+def unpack_triggers(payload: bytes, n: int) -> list[tuple[int, float, int, int, int]]:
+    """The trigger events ``(k, t_s, vessel, ix, iy)`` of a ``stats/triggers`` message of a fleet of ``n``
+    vessels; raises :class:`WireError` (the message is refused whole) unless every record is one: whole
+    records, finite times >= 0, vessels 1..n."""
+    if not payload or len(payload) % TRIGGER.size:
+        raise WireError(f"{len(payload)} bytes are no whole number of {TRIGGER.size}-byte trigger events")
+    events = list(TRIGGER.iter_unpack(payload))
+    for k, t, vid, _ix, _iy in events:
+        if not (math.isfinite(t) and t >= 0.0):
+            raise WireError(f"trigger event at t = {t} s")
+        if not 1 <= vid <= n:
+            raise WireError(f"trigger event of vessel {vid} in a run of {n} vessels")
+    return events
 
 
 def step_of(attachment: bytes | None) -> int | None:

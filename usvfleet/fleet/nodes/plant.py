@@ -7,7 +7,8 @@ on-board data, for the link emulator, which hands each vessel its own part,
 and for the viewer), with the body-frame relative measurements of the vessels
 whose commands said they sense at step k for certain; it serves ``sense/<i>``
 queries for any other sensing; it applies the commands ``cmd/<i>`` over ``[t_k, t_k + dt)``
-(the protocol is in :mod:`usvfleet.fleet.wire`).
+and passes the trigger events they carry on to the launcher and the viewer (``stats/triggers``, with
+the viewer's frames; the protocol is in :mod:`usvfleet.fleet.wire`).
 
 * lockstep: step k+1 starts only when every vessel's command for step k has
   arrived (deterministic; as fast as the machine allows). The tick of step k+1
@@ -44,7 +45,7 @@ from usvfleet.config.faults import FaultSchedule
 from usvfleet.config.scenario import n_steps_of
 from usvfleet.fleet.node import FleetProcess, add_process_args, peak_rss_mb, run_main
 from usvfleet.fleet.transport import LivenessWatcher, pack_f64, wait_matching
-from usvfleet.fleet.wire import (CMD, CMD_SENSE_NEXT, MAX_MESSAGE_BYTES, pack_sensed, pack_stop_tick, pack_tick, sender_of,
+from usvfleet.fleet.wire import (CMD, CMD_FLAGS, CMD_SENSE_NEXT, CMD_TRIGGERED, MAX_MESSAGE_BYTES, pack_triggers, pack_sensed, pack_stop_tick, pack_tick, sender_of,
                                  tick_size)
 from usvfleet.output.checkpoint import Periodic
 from usvfleet.output.record import ROWS_FILE, RunRecorder, write_summary
@@ -114,6 +115,11 @@ class PlantProcess:
                                              MAX_MESSAGE_BYTES // tick_size(fp.params.n)))
         self.frames_held_s = float(D.get("viz.batch_s"))  # longest wait of a frame for its batch (wall)
         self.frames_since = 0.0  # monotonic time of the first frame waiting
+        # the trigger events that came with the commands (k, t, vessel, ix, iy), for the launcher and the
+        # viewer: passed on just before each frame message (the viewer draws a trigger with its frame)
+        self.pub_triggers = fp.publisher(keys.stats("triggers"))
+        self.triggers: list[tuple[int, float, int, int, int]] = []
+        self.trigger_events = 0
         self.pub_clock_phase = fp.publisher(keys.stats("clock"))
         self.pub_progress = fp.publisher(keys.stats("progress"))
         self._queryables = [
@@ -171,6 +177,10 @@ class PlantProcess:
             self._publish_frames()
 
     def _publish_frames(self) -> None:
+        for message in pack_triggers(self.triggers):  # before the frames they are drawn with
+            self.pub_triggers.put(message)
+        self.trigger_events += len(self.triggers)
+        self.triggers = []
         if self.frames:
             self.pub_frame.put(b"".join(self.frames))
             self.frames = []
@@ -259,8 +269,9 @@ class PlantProcess:
             self._progress(k, t, wall0, last)
         return True
 
-    def _next_cmd(self) -> tuple[int, int, float, float, int, int] | None:
-        """Lockstep: the next command from the inbox (k, sender, u_r, r_r, tx count, flags), or None on noise.
+    def _next_cmd(self) -> tuple[int, int, float, float, int, int, int, int] | None:
+        """Lockstep: the next command from the inbox (k, sender, u_r, r_r, tx count, flags, ix, iy), or None
+        on noise.
 
         Waits until a sample or a signal arrives.
         """
@@ -269,11 +280,11 @@ class PlantProcess:
             return None
         return self._parse_cmd(key, payload)
 
-    def _parse_cmd(self, key: str, payload: bytes) -> tuple[int, int, float, float, int, int] | None:
-        """(k, sender, u_r, r_r, tx count, flags) of a command; None (counted as malformed) if it cannot be
-        applied."""
+    def _parse_cmd(self, key: str, payload: bytes) -> tuple[int, int, float, float, int, int, int, int] | None:
+        """(k, sender, u_r, r_r, tx count, flags, index x, index y) of a command; None (counted as malformed)
+        if it cannot be applied."""
         try:
-            k, u, r, ntx, flags = CMD.unpack(payload)
+            k, u, r, ntx, flags, ix, iy = CMD.unpack(payload)
         except struct.error:
             self.fp.counters.malformed += 1
             return None
@@ -282,10 +293,10 @@ class PlantProcess:
         # vessel can make -- its index and one request per other vessel -- which the link emulator would
         # wait for in vain) is counted and dropped like garbage
         if (vid is None or not 1 <= vid <= self.n or not (math.isfinite(u) and math.isfinite(r)) or ntx > self.n
-                or flags & ~CMD_SENSE_NEXT):
+                or flags & ~CMD_FLAGS):
             self.fp.counters.malformed += 1
             return None
-        return k, vid, u, r, ntx, flags
+        return k, vid, u, r, ntx, flags, ix, iy
 
     def _collect_lockstep(self, k: int, cmds: np.ndarray, wall0: float) -> bool:
         """Wait until the command of step ``k`` of every vessel that acts at it has arrived.
@@ -301,16 +312,18 @@ class PlantProcess:
             c = self._next_cmd()
             if c is None:
                 continue
-            ks, vid, u, r, ntx, flags = c
+            ks, vid, u, r, ntx, flags, ix, iy = c
             self.fp.trace.mark("cmd", ks)
-            (got if ks == k else self.pending.setdefault(ks, {}))[vid] = (u, r, ntx, flags)
+            (got if ks == k else self.pending.setdefault(ks, {}))[vid] = (u, r, ntx, flags, ix, iy)
         self.tx_prev = 0
         self.sense_step[:] = -1
-        for vid, (u, r, ntx, flags) in got.items():
+        for vid, (u, r, ntx, flags, ix, iy) in sorted(got.items()):  # vessel order: a reproducible event order
             cmds[vid - 1, 0], cmds[vid - 1, 1] = u, r
             self.tx_prev += ntx
             if flags & CMD_SENSE_NEXT:
                 self.sense_step[vid - 1] = k + 1
+            if flags & CMD_TRIGGERED:
+                self.triggers.append((k, k * self.dt, vid, ix, iy))
         self._apply_losses(k, cmds)
         return True
 
@@ -329,8 +342,10 @@ class PlantProcess:
         c = self._parse_cmd(key, payload)
         if c is None:  # garbage
             return
-        ks, vid, u, r, _, flags = c
+        ks, vid, u, r, _, flags, ix, iy = c
         self.fp.trace.mark("cmd", ks)
+        if flags & CMD_TRIGGERED:  # a late command's event too: it happened on board
+            self.triggers.append((ks, ks * self.dt, vid, ix, iy))
         # the paced deadline of step ks is dt / speed of wall time after its start
         self.cmd_delay_s.append(now - (self.wall0 + ks * self.dt / self.fp.speed))
         if ks >= self.latest_step[vid - 1]:
@@ -393,7 +408,7 @@ class PlantProcess:
             "realtime_factor": steps * self.dt / wall_s if wall_s > 0 else None,
             "late_steps": self.late_steps, "late_commands": self.late_commands,
             "command_delay_ms": _percentiles_ms(self.cmd_delay_s),
-            "malformed_rx": self.fp.counters.malformed,
+            "malformed_rx": self.fp.counters.malformed, "trigger_events": self.trigger_events,
             **self.fp.clock_figures(), "max_rss_mb": peak_rss_mb(),
         })
 

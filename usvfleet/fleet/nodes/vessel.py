@@ -13,7 +13,8 @@ construction; the declared keys are published in its final statistics so that
 tests can check them). Its only radio output is the codec's payload on
 ``radio/tx/<i>`` (the bit-packed index pair, or a change-code message of 1, 3 or
 10 information bits: :mod:`usvfleet.agents.quantizer`), which the link emulator
-forwards; it is published before the command ``cmd/<i>``, which carries the count.
+forwards; it is published before the command ``cmd/<i>``, which carries the count (and the
+step's trigger event, if any: the plant passes the events on).
 
 It acts on each step message as it comes (one message per step: nothing to
 wait for). In paced mode, when several are queued, it acts on the newest with
@@ -38,11 +39,11 @@ from usvfleet.fleet.transport import MalformedMessage, unpack_f64
 from usvfleet.fleet.wire import (
     CMD,
     CMD_SENSE_NEXT,
+    CMD_TRIGGERED,
     LEADER_STEP,
     LEADER_TX,
     STEP,
     STOP_STEP,
-    TRIGGER,
     WireError,
     unpack_step,
 )
@@ -101,7 +102,6 @@ def run_vessel(fp: FleetProcess, vid: int) -> int:
     fp.declared_keys.append(keys.sense(vid))  # queried, not subscribed
     pub_tx = fp.publisher(keys.radio_tx(vid))
     pub_cmd = fp.publisher(keys.cmd(vid))
-    pub_trig = fp.publisher(keys.stats(f"trigger/{vid}"))
     n_nb = len(vp.neighbours)
     sense_key = keys.sense(vid)
     sense_timeout_s = D.get("fleet.step_timeout_s")
@@ -224,11 +224,14 @@ def run_vessel(fp: FleetProcess, vid: int) -> int:
         cmd_a, cmd_b = res.plant_command  # (u_r, r_r), or the autopilot's (tau_X, tau_N) on the otter model
         # the next step's time as its step message will carry it (the plant's k * dt)
         flags = CMD_SENSE_NEXT if in_step and agent.senses_at((k + 1) * dt) else 0
-        pub_cmd.put(CMD.pack(k, cmd_a, cmd_b, ntx, flags))
-        fp.trace.mark("cmd", k)
-        if res.triggered:  # for the launcher and the viewer: after the command, which the clock waits for
+        # a trigger event rides on the command (the plant passes the step's events on to the launcher and
+        # the viewer, together): one message per step, not one more at each trigger
+        ix, iy = 0, 0
+        if res.triggered:
+            flags |= CMD_TRIGGERED
             ix, iy = res.index if res.index is not None else (0, 0)
-            pub_trig.put(TRIGGER.pack(k, t, ix, iy))
+        pub_cmd.put(CMD.pack(k, cmd_a, cmd_b, ntx, flags, ix, iy))
+        fp.trace.mark("cmd", k)
         last_t = t
     fp.mark_clock("stop")
     if sensed_unused and fp.lockstep:  # a broken promise of the strategy's senses_at: the noise draws moved

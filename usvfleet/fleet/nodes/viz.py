@@ -5,7 +5,7 @@
 It subscribes to the plant's decimated copy of ground truth (``truth/frame``:
 ticks at ``viz.scalar_period_s`` of simulation time, ``viz.frames_per_message``
 per message), trigger events
-(``stats/trigger/*``), link statistics (``stats/link``) and run events
+(``stats/triggers``, from the plant), link statistics (``stats/link``) and run events
 (``events``). The plant waits for its liveliness before the clock starts (it
 announces itself once its recording is open, so that the recording begins at
 t = 0) but never for its work: Zenoh's network thread only queues samples. The
@@ -34,7 +34,7 @@ import numpy as np
 
 from usvfleet.config import defaults
 from usvfleet.fleet.node import FleetProcess, add_process_args, lower_cpu_priority, run_main
-from usvfleet.fleet.wire import TRIGGER, Frames, WireError, sender_of, unpack_frames, unpack_link_stats
+from usvfleet.fleet.wire import Frames, WireError, unpack_frames, unpack_link_stats, unpack_triggers
 from usvfleet.output.checkpoint import Periodic
 from usvfleet.viz.cli import ViewerOptions, add_viewer_args
 from usvfleet.viz.linkstats import LinkSnapshot
@@ -65,7 +65,7 @@ def main(argv: list[str] | None = None) -> int:
         # mid-run leaves what it had, and a viewer can join from the first step
         viz = RunViz(fp.scenario, options, run_name=fp.run_dir.name, fp=fp.params)
         fp.subscribe(fp.keys.truth("frame"), "tick")
-        fp.subscribe(fp.keys.stats("trigger/*"), "trigger", polled=True)
+        fp.subscribe(fp.keys.stats("triggers"), "trigger", polled=True)
         fp.subscribe(fp.keys.stats("link"), "link", polled=True)
         fp.subscribe(fp.keys.events, "event", polled=True)
         fp.announce()
@@ -159,12 +159,8 @@ class _Intake:
 
     def _take(self, kind: str, key: str, payload: bytes) -> None:
         viz = self.viz
-        if kind == "trigger":
-            k, t, ix, iy = TRIGGER.unpack(payload)
-            if not math.isfinite(t):
-                raise ValueError(f"trigger at t = {t}")
-            vid = sender_of(key)
-            if vid is not None:
+        if kind == "trigger":  # the plant's batch of the events its commands carried, refused whole if malformed
+            for k, t, vid, ix, iy in unpack_triggers(payload, self.fp.params.n):
                 viz.trigger(t, vid, (ix, iy), step=k)
         elif kind == "event":
             d = json.loads(payload)
