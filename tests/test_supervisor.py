@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import os
 import signal
 import sys
@@ -50,6 +51,7 @@ sys.exit(3)
 """
 
 ENV_DUMP = """
+import json
 import os
 print("X_TEST_VAR=" + os.environ.get("X_TEST_VAR", "<unset>"))
 print("PYTHONUNBUFFERED=" + os.environ.get("PYTHONUNBUFFERED", "<unset>"))
@@ -287,4 +289,26 @@ def test_forked_children_are_supervised_like_spawned_ones(tmp_path: Path) -> Non
     finally:
         codes = group.shutdown()
     assert codes["router"] == 0 and codes["spawner"] == 0
+    assert_gone(group.pids())
+
+
+@pytest.mark.parametrize("freeze", [True, False])
+def test_forked_children_start_with_the_spawners_imports_out_of_the_collectors_view(tmp_path: Path,
+                                                                                   freeze: bool) -> None:
+    """``fleet.gc_freeze``: the spawner freezes what it imported before it forks (no child's garbage
+    collection walks those objects, nor writes to their pages)."""
+    (tmp_path / "gcprobe.py").write_text(
+        "import gc\n\ndef main(argv):\n    print('FROZEN', gc.get_freeze_count(), flush=True)\n    return 0\n")
+    env = {"PYTHONPATH": os.pathsep.join([str(tmp_path), os.environ.get("PYTHONPATH", "")]),
+           "USVFLEET_DEFAULTS": json.dumps({"fleet.gc_freeze": freeze})}
+    group = ProcessGroup(tmp_path / "logs", grace_s=3.0)
+    try:
+        group.start_spawner(env=env)
+        child = group.spawn_forked("probe", "gcprobe", [])
+        wait_log(child.log_path, "FROZEN", timeout_s=60.0)
+        frozen = int(child.log_path.read_text().split("FROZEN")[1].split()[0])
+    finally:
+        codes = group.shutdown()
+    assert (frozen > 10_000) if freeze else (frozen == 0)  # numpy, scipy, zenoh, pydantic: far more objects
+    assert codes["probe"] == 0 and codes["spawner"] == 0
     assert_gone(group.pids())

@@ -180,6 +180,11 @@ DEFAULTS: dict[str, Any] = {
     # bench/bench_limit.py --pairs 0 --paced --paced-cases 20:0.01 --baseline '{"fleet.vessels_batch_sched": false}'
     # --baseline-pairs 3)
     "fleet.vessels_batch_sched": True,
+    # every fleet process hides what it built before the clock starts from the garbage collector
+    # (gc.freeze, also in the spawner before it forks): a collection of the older generations walked it, 3-5 ms
+    # of CPU each, and the 50 vessels of a paced line (dt 20 ms) all collected within steps 300-310 of every
+    # run: seven late steps in a row. Forked children no longer write to the spawner's pages to mark them
+    "fleet.gc_freeze": True,
     # capacity (samples) of a process's FIFO channel; a full channel makes Zenoh wait, never drop
     "fleet.fifo_capacity": 4096,
     # every fleet process notes the wall time of its part of each step (tick, fan-out, step in, command out)

@@ -23,6 +23,7 @@ supervisor, which signals their process groups).
 
 from __future__ import annotations
 
+import gc
 import importlib
 import json
 import os
@@ -91,6 +92,12 @@ def main() -> int:
         exit_with_parent(signal.SIGTERM)
     for name in PRELOAD:
         __import__(name)
+    # the imports' objects out of the collector's view (fleet.gc_freeze): no child's collection walks them
+    # (nor writes to their pages, which each child would then copy)
+    from usvfleet.config import defaults
+
+    if defaults.get("fleet.gc_freeze"):
+        gc.freeze()
     out = sys.stdout
     children: set[int] = set()
     sel = selectors.DefaultSelector()

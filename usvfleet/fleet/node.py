@@ -15,6 +15,7 @@ The wire formats are in :mod:`usvfleet.fleet.wire`.
 from __future__ import annotations
 
 import argparse
+import gc
 import json
 import os
 import signal
@@ -198,7 +199,18 @@ class FleetProcess:
         return pub
 
     def announce(self) -> None:
-        """Declare the liveliness token (after every subscription is in place)."""
+        """Declare the liveliness token (after every subscription is in place).
+
+        Everything built until now (modules, scenario, agents, sessions) lives
+        until the end of the run, so it leaves the garbage collector's view
+        first (``gc.freeze``, ``fleet.gc_freeze``): a collection of the older
+        generations walked it, 3-5 ms of CPU, and processes that do the same
+        work reach it at the same step. In a 50-vessel paced line every vessel
+        collected within 10 steps of step 300, 170 ms of CPU in 0.2 s of run:
+        seven late steps in a row, in every run.
+        """
+        if D.get("fleet.gc_freeze"):
+            gc.freeze()
         self._token = self.session.liveliness().declare_token(self.keys.alive(self.name))
 
     def publish_final(self, stats: dict[str, Any]) -> None:
