@@ -95,9 +95,6 @@ def test_fleet_equals_inprocess(lockstep_runs, tmp_path):
     assert fleet["network"]["total"]["sent"] == ref.summary["network"]["total"]["sent"]
     assert fleet["network"]["total"]["delivered"] == fleet["network"]["total"]["sent"]  # ideal links
     assert fleet["transport"]["tx_late"] == 0 and fleet["transport"]["tx_malformed"] == 0
-    # the warm-up round before the clock reached every vessel and left nothing in the run (the equalities above)
-    plant = json.loads((fleet_dir / "plant.json").read_text())
-    assert plant["warm_up"]["answered"] == 5 and plant["warm_up"]["wall_s"] < 2.0 and plant["malformed_rx"] == 0
     # nothing lost below the emulator: every delivery the link made reached its vessel
     assert sum(fleet[str(i)]["rx_received"] for i in range(1, 6)) == fleet["transport"]["rx_published"]
     assert fleet["transport"]["rx_published"] <= fleet["network"]["total"]["delivered"]

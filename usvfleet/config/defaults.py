@@ -185,11 +185,6 @@ DEFAULTS: dict[str, Any] = {
     # of CPU each, and the 50 vessels of a paced line (dt 20 ms) all collected within steps 300-310 of every
     # run: seven late steps in a row. Forked children no longer write to the spawner's pages to mark them
     "fleet.gc_freeze": True,
-    # a warm-up round before the clock starts (wire.WARMUP_STEP): a message through every step of the data
-    # path, and each vessel's step code run on a throw-away copy of its agent, so that step 0 (where every
-    # vessel senses and transmits at once) does not also pay every first time; at most fleet.warm_up_s
-    "fleet.warm_up": True,
-    "fleet.warm_up_s": 2.0,
     # capacity (samples) of a process's FIFO channel; a full channel makes Zenoh wait, never drop
     "fleet.fifo_capacity": 4096,
     # every fleet process notes the wall time of its part of each step (tick, fan-out, step in, command out)

@@ -114,13 +114,6 @@ message of the run's codec never goes on the air (``transport.tx_unframed``).
 
 ``k = STOP_STEP`` on truth/tick and truth/frame (header only, with the last step's tx count) and on step/<i>
 tells every process that the run is over.
-
-``k = WARMUP_STEP`` (``fleet.warm_up``): before its clock starts, the plant sends one tick header with it; the
-link emulator sends every vessel a step message with it (no deliveries, no measurement), and each vessel
-runs a throw-away copy of its agent through a few steps and answers with a command of it (no transmission,
-no trigger). The plant starts its clock once every vessel has answered (or after ``fleet.warm_up_s``).
-Nothing of it enters the run: it makes each step of the data path (the connections, the publishers and the
-code of every process) warm before step 0, which otherwise paid all of it at once.
 In paced mode the same messages flow. The plant
 does not wait for commands (one missing at the step's wall-clock end is late)
 and looks for them every ``fleet.paced_poll_s`` until all are in; the link serves each
@@ -143,8 +136,6 @@ from usvfleet.netem.delivery import COUNTER_COLUMNS, DROP_REASONS
 from usvfleet.viz.linkstats import LinkSnapshot
 
 STOP_STEP = (1 << 64) - 1
-#: the step number of the warm-up round before the clock starts (see the module's notes)
-WARMUP_STEP = STOP_STEP - 1
 
 TICK_HEAD = struct.Struct("<QdI")
 STEP_HEAD = struct.Struct("<Qd4dHH")
@@ -286,11 +277,6 @@ def _unpack_sensed(payload: bytes, pos: int, n: int) -> dict[int, bytes]:
 def pack_stop_tick(t_s: float, tx_prev: int) -> bytes:
     """The tick that ends the run (with the radio tx count of the last step)."""
     return TICK_HEAD.pack(STOP_STEP, t_s, tx_prev)
-
-
-def pack_warmup_tick() -> bytes:
-    """The tick of the warm-up round before the clock starts (a header only)."""
-    return TICK_HEAD.pack(WARMUP_STEP, 0.0, 0)
 
 
 def tick_step(payload: bytes) -> int:

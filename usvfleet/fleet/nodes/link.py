@@ -54,7 +54,6 @@ from usvfleet.fleet.wire import (
     STEP,
     STOP_STEP,
     TICK_HEAD,
-    WARMUP_STEP,
     WireError,
     pack_link_stats,
     pack_step,
@@ -123,7 +122,6 @@ class LinkProcess:
         self.stats_period_s = float(defaults.get("viz.link_stats_period_s"))
         self.next_stats_t = 0.0
         self.stop_tick: tuple[int, float, int] | None = None  # the plant's stop tick, once it came
-        self.subscriptions_checked = False  # the vessels' step subscriptions waited for (before the first)
         # the leader is woken (step/0) only at its broadcast steps: the next one (None while its answer to a
         # wake-up is awaited), and (lockstep) the step of the wake-up whose answer the next step waits for
         self.leader_due: int | None = 0
@@ -188,13 +186,9 @@ class LinkProcess:
     def _take_tick(self, payload: bytes) -> None:
         fp = self.fp
         try:
-            k = tick_step(payload)
-            if k == STOP_STEP:
+            if tick_step(payload) == STOP_STEP:
                 # the last step's transmissions still go to the model (counted as sent, as in-process)
                 self.stop_tick = TICK_HEAD.unpack_from(payload)
-                return
-            if k == WARMUP_STEP:
-                self._warm_up()
                 return
             tick = unpack_tick(payload, self.n)
         except WireError:
@@ -204,31 +198,17 @@ class LinkProcess:
             return
         if not self.positions:
             fp.mark_clock("start")
-            self._wait_for_step_subscriptions()
+            # direct data path: a vessel announces itself once it reaches this process, but its
+            # subscription to its step message may still be in flight on its own connection (a
+            # step message sent before it is in would be lost): wait for it, briefly
+            if fp.direct and not wait_matching(self.pub_step, _FIRST_STEP_WAIT_S, fp.stop):
+                print("link: a participant's step subscription had not arrived at the first tick", flush=True)
         pos = {0: tick.leader_xy}
         for i in range(self.n):
             pos[i + 1] = (float(tick.xy[i, 0]), float(tick.xy[i, 1]))
         self.positions[tick.k] = pos
         self.ticks[tick.k] = tick
         fp.trace.mark("rx", tick.k)
-
-    def _wait_for_step_subscriptions(self) -> None:
-        """Before the first step message: on the direct data path a vessel announces itself once it
-        reaches this process, but its subscription to its step message may still be in flight on its own
-        connection (a step message sent before it is in would be lost): wait for it, briefly (once)."""
-        if self.subscriptions_checked:
-            return
-        self.subscriptions_checked = True
-        if self.fp.direct and not wait_matching(self.pub_step, _FIRST_STEP_WAIT_S, self.fp.stop):
-            print("link: a participant's step subscription had not arrived at the first tick", flush=True)
-
-    def _warm_up(self) -> None:
-        """The plant's warm-up round (``wire.WARMUP_STEP``): a step message of it to every vessel, through
-        the publishers of the run (the leader, woken at its broadcasts only, is left out)."""
-        self._wait_for_step_subscriptions()
-        warm = pack_step(WARMUP_STEP, 0.0, 0.0, 0.0, 0.0, 0.0, [])
-        for i in range(1, self.n + 1):
-            self.pub_step[i].put(warm)
 
     def _waiting_for_transmissions(self) -> bool:
         """Lockstep: whether the next step (or the end) is held up by transmissions not in yet."""

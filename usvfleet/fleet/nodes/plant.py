@@ -35,7 +35,6 @@ import struct
 import threading
 import time
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 import zenoh
@@ -46,8 +45,7 @@ from usvfleet.config.faults import FaultSchedule
 from usvfleet.config.scenario import n_steps_of
 from usvfleet.fleet.node import FleetProcess, add_process_args, peak_rss_mb, run_main
 from usvfleet.fleet.transport import LivenessWatcher, pack_f64, wait_matching
-from usvfleet.fleet.wire import (CMD, CMD_FLAGS, CMD_SENSE_NEXT, CMD_TRIGGERED, MAX_MESSAGE_BYTES, WARMUP_STEP,
-                                 pack_triggers, pack_warmup_tick, pack_sensed, pack_stop_tick, pack_tick, sender_of,
+from usvfleet.fleet.wire import (CMD, CMD_FLAGS, CMD_SENSE_NEXT, CMD_TRIGGERED, MAX_MESSAGE_BYTES, pack_triggers, pack_sensed, pack_stop_tick, pack_tick, sender_of,
                                  tick_size)
 from usvfleet.output.checkpoint import Periodic
 from usvfleet.output.record import ROWS_FILE, RunRecorder, write_summary
@@ -122,7 +120,6 @@ class PlantProcess:
         self.pub_triggers = fp.publisher(keys.stats("triggers"))
         self.triggers: list[tuple[int, float, int, int, int]] = []
         self.trigger_events = 0
-        self.warm_up_figures: dict[str, Any] | None = None  # vessels that answered the warm-up round, its wall time
         self.pub_clock_phase = fp.publisher(keys.stats("clock"))
         self.pub_progress = fp.publisher(keys.stats("progress"))
         self._queryables = [
@@ -220,8 +217,6 @@ class PlantProcess:
             self.status = "stopped" if fp.stop.is_set() else "start-timeout"
             self._finish(0.0)
             return 1
-        if D.get("fleet.warm_up"):
-            self._warm_up()
         print(f"plant: all {len(self.wait_names)} participants alive; clock started ({'lockstep' if fp.lockstep else 'paced'})",
               flush=True)
         wall0 = time.perf_counter()
@@ -241,37 +236,6 @@ class PlantProcess:
             if not fp.stop.is_set():
                 watcher.wait_gone({n for n in self.wait_names if n.startswith("vessel-")}, D.get("fleet.grace_s") / 2)
         return 0 if self.status == "completed" else 1
-
-    def _warm_up(self) -> None:
-        """The warm-up round before the clock (``wire.WARMUP_STEP``): one tick header through the link
-        emulator to every vessel and a command back from each; done when all have answered or after
-        ``fleet.warm_up_s`` (a vessel slower than that is not waited for: the round only warms, it
-        decides nothing)."""
-        fp = self.fp
-        answered: set[int] = set()
-        start = time.monotonic()
-        deadline = start + float(D.get("fleet.warm_up_s"))
-        self.pub_tick.put(pack_warmup_tick())
-        self.warm_up_figures = {"answered": 0, "wall_s": None}
-        while len(answered) < self.n and not fp.stop.is_set():
-            remaining = deadline - time.monotonic()
-            self.warm_up_figures["answered"] = len(answered)
-            if remaining <= 0:
-                print(f"plant: warm-up answered by {len(answered)} of {self.n} vessels in "
-                      f"{D.get('fleet.warm_up_s'):g} s; clock started anyway", flush=True)
-                return
-            try:
-                kind, key, payload, _ = fp.inbox.get(timeout=remaining)
-            except queue.Empty:
-                continue
-            if kind != "cmd":
-                continue
-            vid = sender_of(key)
-            if len(payload) == CMD.size and CMD.unpack(payload)[0] == WARMUP_STEP and vid is not None:
-                answered.add(vid)
-            else:  # nothing else can come before the clock starts
-                fp.counters.malformed += 1
-        self.warm_up_figures = {"answered": len(answered), "wall_s": round(time.monotonic() - start, 4)}
 
     def _progress(self, k: int, t: float, wall0: float, last: list[float]) -> None:
         now = time.perf_counter()
@@ -323,8 +287,6 @@ class PlantProcess:
             k, u, r, ntx, flags, ix, iy = CMD.unpack(payload)
         except struct.error:
             self.fp.counters.malformed += 1
-            return None
-        if k == WARMUP_STEP:  # a warm-up answer after the round was given up on: nothing to apply
             return None
         vid = sender_of(key)
         # a command the plant cannot apply (non-finite values; more radio transmissions in a step than a
@@ -447,7 +409,6 @@ class PlantProcess:
             "late_steps": self.late_steps, "late_commands": self.late_commands,
             "command_delay_ms": _percentiles_ms(self.cmd_delay_s),
             "malformed_rx": self.fp.counters.malformed, "trigger_events": self.trigger_events,
-            "warm_up": self.warm_up_figures,
             **self.fp.clock_figures(), "max_rss_mb": peak_rss_mb(),
         })
 

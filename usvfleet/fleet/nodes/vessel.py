@@ -24,7 +24,6 @@ the deliveries of all of them.
 from __future__ import annotations
 
 import argparse
-import copy
 import os
 import queue
 import signal
@@ -36,7 +35,7 @@ from usvfleet.config.faults import FaultSchedule
 from usvfleet.config.scenario import n_steps_of
 from usvfleet.errors import RunError
 from usvfleet.fleet.node import FleetProcess, add_process_args, run_main
-from usvfleet.fleet.transport import MalformedMessage, pack_f64, unpack_f64
+from usvfleet.fleet.transport import MalformedMessage, unpack_f64
 from usvfleet.fleet.wire import (
     CMD,
     CMD_SENSE_NEXT,
@@ -45,9 +44,7 @@ from usvfleet.fleet.wire import (
     LEADER_TX,
     STEP,
     STOP_STEP,
-    WARMUP_STEP,
     WireError,
-    pack_step,
     unpack_step,
 )
 from usvfleet.plant.sensors import RelativeMeasurement
@@ -169,10 +166,6 @@ def run_vessel(fp: FleetProcess, vid: int) -> int:
             continue
         if k == STOP_STEP:
             break
-        if k == WARMUP_STEP:  # the plant's warm-up round before its clock starts (wire.WARMUP_STEP)
-            warm_up(agent, vp, dt)
-            pub_cmd.put(CMD.pack(WARMUP_STEP, 0.0, 0.0, 0, 0, 0, 0))
-            continue
         fp.mark_clock("start")
         if not fp.lockstep:  # act on the newest step message; keep the deliveries of the older ones
             while True:
@@ -254,23 +247,6 @@ def run_vessel(fp: FleetProcess, vid: int) -> int:
         "radio_silenced": radio_silenced, "declared_keys": fp.declared_keys, **agent.change_stats(),
     })
     return 0
-
-
-#: steps of a warm-up round (:func:`warm_up`): the first one senses and triggers, the others do not
-WARMUP_STEPS = 3
-
-
-def warm_up(agent, vp, dt_s: float) -> None:
-    """Run a throw-away copy of ``agent`` through :data:`WARMUP_STEPS` steps (a zero measurement, an empty
-    radio), with the step's decoding and the command's packing: the code of a step is warm before step 0,
-    which every vessel reaches at once. The agent itself is untouched."""
-    scratch = copy.deepcopy(agent)
-    zero = RelativeMeasurement(tuple((0.0, 0.0) for _ in vp.neighbours), (0.0, 0.0) if vp.sees_leader else None)
-    for j in range(WARMUP_STEPS):
-        unpack_step(pack_step(j, j * dt_s, 0.0, 0.0, 0.0, 0.0, [], pack_f64(*([0.0] * 2 * len(vp.neighbours)))))
-        res = scratch.step(j * dt_s, 0.0, 0.0, 0.0, 0.0, [], lambda: zero)
-        CMD.pack(j, *res.plant_command, 0, CMD_TRIGGERED if res.triggered else 0, 0, 0)
-        scratch.senses_at((j + 1) * dt_s)
 
 
 def run_leader(fp: FleetProcess) -> int:
