@@ -42,6 +42,7 @@ import argparse
 import json
 import math
 import os
+import shutil
 import statistics
 import sys
 import tempfile
@@ -80,7 +81,10 @@ def fleet(sc: S.Scenario, viz: bool, clock: str = "lockstep", speed: float = 1.0
             res = launch(sc, Path(d) / "run", clock=clock, speed=speed, viewer_args=None if viz else NoViewer())
             s = res["summary"]
             if res["code"] != 0 or s is None:
-                raise SystemExit(f"fleet run failed: {res['error'][-1500:]}")
+                # keep the failed run's folder (logs, pids, summary so far): the temporary one goes with it
+                kept = Path(tempfile.gettempdir()) / f"bench_limit-failed-{time.strftime('%Y%m%dT%H%M%S')}"
+                shutil.copytree(Path(d) / "run", kept, dirs_exist_ok=True)
+                raise SystemExit(f"fleet run failed (its folder kept in {kept}): {res['error'][-1500:]}")
             if trace:
                 s["chain"] = chain_latency(Path(d) / "run", S.resolve(sc).n)
                 s["vessel_step"] = vessel_step_latency(Path(d) / "run")
