@@ -185,7 +185,7 @@ def main(argv: list[str] | None = None) -> int:
         geo = math.exp(sum(math.log(r) for r in pair_ratios) / len(pair_ratios))
         best_without = max(s["realtime_factor"] for s in runs[False])
         print(f"  real-time factor with viz / without, per pair: {', '.join(f'{r:.2f}' for r in pair_ratios)}; "
-              f"geometric mean {geo:.2f}  (target >= 0.9);  fleet / in-process = "
+              f"geometric mean {geo:.2f}, median {statistics.median(pair_ratios):.2f}  (target >= 0.9);  fleet / in-process = "
               f"{best_without * inproc_wall / args.duration:.3f}")
 
     if args.paced:
