@@ -247,7 +247,7 @@ def test_scheduled_vessel_faults_with_continue_are_deterministic(tmp_path):
     a, b = (json.loads((o / "summary.json").read_text()) for o in outs)
     assert a["status"] == "completed" and a["steps"] == 400 and a["on_vessel_loss"] == "continue"
     assert a["2"]["lost"] is True and a["2"]["lost_at_s"] == 2.0 and a["processes_lost"] == ["vessel-2"]
-    # the killed vessel's trigger instants until its death come from its live trigger reports
+    # the killed vessel's trigger instants until its death come from the plant's trigger events (its commands)
     killed = a["2"]["trigger_times_s"]
     assert killed and killed == sorted(killed) and max(killed) < 2.0 and a["2"]["triggers"] == len(killed)
     volatile = {"wall_s", "plant_wall_s", "realtime_factor", "processes", "timeline_s"}  # wall-clock figures
@@ -303,3 +303,45 @@ def test_a_participant_that_never_comes_fails_the_start_by_name(tmp_path):
         assert json.loads((out / "plant.json").read_text())["status"] == "start-timeout"
         assert_no_leftovers(proc.pid)
     assert_gone(group.pids())
+
+
+FREEZE = """
+[faults]
+on_vessel_loss = "fail"
+
+[[faults.events]]
+at_s = 1.0
+vessel = 4
+kind = "freeze"
+duration_s = 2.0
+"""
+
+
+@pytest.mark.parametrize("sense_behind", [True, False])
+def test_a_vessel_behind_the_paced_clock_gets_its_measurement_with_its_step(tmp_path, sense_behind):
+    """``fleet.paced_sense_behind``: after a freeze (its commands missing for 2 s) the vessel is due to sense at
+    once; the plant, which could not know, sends the measurement with the step message anyway, so the vessel
+    does not query (without the option it does)."""
+    from usvfleet.config import scenario as S
+
+    text = S.load("paper").to_toml()
+    scenario = tmp_path / "freeze.toml"
+    scenario.write_text(text[: text.index("[faults]")] + FREEZE)
+    out = tmp_path / "paced"
+    argv = [sys.executable, "-m", "usvfleet.cli", "run", "--scenario", str(scenario), "--duration", "4",
+            "--clock", "paced", "--speed", "2", "--out", str(out), "--no-figures", "--quiet", "--no-rrd"]
+    env = {**os.environ, "CI": "true", "USVFLEET_DEFAULTS": json.dumps({"fleet.paced_sense_behind": sense_behind})}
+    proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, start_new_session=True, env=env)
+    try:
+        _, err = proc.communicate(timeout=240)
+    finally:
+        if proc.poll() is None:
+            kill_tree(proc)
+    assert proc.returncode == 0, err.decode()[-2000:]
+    assert not children_of(proc.pid)
+    frozen = json.loads((out / "summary.json").read_text())["4"]
+    assert [t for t in frozen["trigger_times_s"] if t >= 3.0 - 1e-9]  # it went on after the freeze
+    if sense_behind:
+        assert frozen["sense_queries"] == 0 and frozen["sensed_in_step"] >= 1
+    else:
+        assert frozen["sense_queries"] >= 1

@@ -185,6 +185,10 @@ DEFAULTS: dict[str, Any] = {
     # of CPU each, and the 50 vessels of a paced line (dt 20 ms) all collected within steps 300-310 of every
     # run: seven late steps in a row. Forked children no longer write to the spawner's pages to mark them
     "fleet.gc_freeze": True,
+    # paced: a vessel whose previous command had not come when the plant published a step gets its
+    # measurement with that step's message too (whether it senses then is not known yet): without it, it
+    # queried, a wait of 5-23 ms that made its next step late as well, and one late step became a run of them
+    "fleet.paced_sense_behind": True,
     # capacity (samples) of a process's FIFO channel; a full channel makes Zenoh wait, never drop
     "fleet.fifo_capacity": 4096,
     # every fleet process notes the wall time of its part of each step (tick, fan-out, step in, command out)

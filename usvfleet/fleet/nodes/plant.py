@@ -131,6 +131,8 @@ class PlantProcess:
         # the vessels' commands, read from the inbox (a FIFO channel: the
         # network thread hands each sample over without the GIL; the main thread reads them in a batch)
         fp.subscribe(keys.cmd_all, "cmd")
+        # paced (fleet.paced_sense_behind): a vessel behind the clock gets its measurement with its step message
+        self.sense_behind = not fp.lockstep and bool(D.get("fleet.paced_sense_behind"))
         if not fp.lockstep:
             self.paced_cmds = np.zeros((self.n, 2))
             self.wall0 = 0.0
@@ -157,6 +159,12 @@ class PlantProcess:
         p = self.plant
         tick = pack_tick(k, t, tx_prev, p.leader_position(), p.x, p.y, p.psi, p.u, p.v, p.r)
         sensing = np.flatnonzero(self.sense_step == k)
+        if self.sense_behind and k > 0:
+            # paced: a vessel whose command of step k-1 has not come yet may sense at k without the plant
+            # knowing; its measurement goes with the step message all the same. A query would hold its step
+            # for several ms (more under load) and make the next step late too: one late command became a
+            # run of them (the noise draws' order is no concern in paced mode, which is not reproducible)
+            sensing = np.union1d(sensing, np.flatnonzero(self.latest_step < k - 1))
         sensed = {}
         if len(sensing):
             with self.lock:  # the state of step k, which a query during the step would see
