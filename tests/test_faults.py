@@ -227,6 +227,19 @@ def _faults_scenario(tmp_path: Path) -> Path:
     return path
 
 
+def _run_to_the_end(argv: list[str], env: dict[str, str] | None = None) -> None:
+    """Run a CLI command as its own process group (bounded); it must succeed and leave no process."""
+    proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, start_new_session=True,
+                            env={**os.environ, "CI": "true", **(env or {})})
+    try:
+        _, err = proc.communicate(timeout=240)
+    finally:
+        if proc.poll() is None:
+            kill_tree(proc)
+    assert proc.returncode == 0, err.decode()[-2000:]
+    assert not children_of(proc.pid)
+
+
 def test_scheduled_vessel_faults_with_continue_are_deterministic(tmp_path):
     scenario = _faults_scenario(tmp_path)
     outs = []
@@ -234,15 +247,7 @@ def test_scheduled_vessel_faults_with_continue_are_deterministic(tmp_path):
         out = tmp_path / f"faults{n}"
         argv = [sys.executable, "-m", "usvfleet.cli", "run", "--scenario", str(scenario), "--duration", "4",
                 "--out", str(out), "--no-figures", "--quiet", "--no-rrd", "--on-vessel-loss", "continue"]
-        proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, start_new_session=True,
-                                env={**os.environ, "CI": "true"})
-        try:
-            _, err = proc.communicate(timeout=240)
-        finally:
-            if proc.poll() is None:
-                kill_tree(proc)
-        assert proc.returncode == 0, err.decode()[-2000:]
-        assert not children_of(proc.pid)
+        _run_to_the_end(argv)
         outs.append(out)
     a, b = (json.loads((o / "summary.json").read_text()) for o in outs)
     assert a["status"] == "completed" and a["steps"] == 400 and a["on_vessel_loss"] == "continue"
@@ -330,15 +335,7 @@ def test_a_vessel_behind_the_paced_clock_gets_its_measurement_with_its_step(tmp_
     out = tmp_path / "paced"
     argv = [sys.executable, "-m", "usvfleet.cli", "run", "--scenario", str(scenario), "--duration", "4",
             "--clock", "paced", "--speed", "2", "--out", str(out), "--no-figures", "--quiet", "--no-rrd"]
-    env = {**os.environ, "CI": "true", "USVFLEET_DEFAULTS": json.dumps({"fleet.paced_sense_behind": sense_behind})}
-    proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, start_new_session=True, env=env)
-    try:
-        _, err = proc.communicate(timeout=240)
-    finally:
-        if proc.poll() is None:
-            kill_tree(proc)
-    assert proc.returncode == 0, err.decode()[-2000:]
-    assert not children_of(proc.pid)
+    _run_to_the_end(argv, {"USVFLEET_DEFAULTS": json.dumps({"fleet.paced_sense_behind": sense_behind})})
     frozen = json.loads((out / "summary.json").read_text())["4"]
     assert [t for t in frozen["trigger_times_s"] if t >= 3.0 - 1e-9]  # it went on after the freeze
     if sense_behind:
