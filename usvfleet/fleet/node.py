@@ -256,10 +256,10 @@ def lower_cpu_priority(increment: int, autogroup: Path = AUTOGROUP) -> int | Non
     and a process's own nice value only orders it against the other processes
     of its session. Every fleet process leads a session of its own (its own
     process group, signalled as one), so ``os.nice`` alone changes nothing
-    against the other fleet processes: the group's nice is raised as well. Raising it needs no privilege
-    (lowering does); the kernel refuses a change within 100 ms of the last
-    one by any process without ``CAP_SYS_ADMIN`` (``EAGAIN``), so it is tried
-    a few times.
+    against the other fleet processes: the group's nice is raised as well.
+    Raising it needs no privilege (lowering does); the kernel refuses a change
+    within 100 ms of the last one by any process without ``CAP_SYS_ADMIN``
+    (``EAGAIN``), so it is tried a few times.
     """
     try:
         nice = os.nice(increment)

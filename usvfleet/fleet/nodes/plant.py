@@ -45,8 +45,8 @@ from usvfleet.config.faults import FaultSchedule
 from usvfleet.config.scenario import n_steps_of
 from usvfleet.fleet.node import FleetProcess, add_process_args, peak_rss_mb, run_main
 from usvfleet.fleet.transport import LivenessWatcher, pack_f64, wait_matching
-from usvfleet.fleet.wire import (CMD, CMD_FLAGS, CMD_SENSE_NEXT, CMD_TRIGGERED, MAX_MESSAGE_BYTES, pack_triggers, pack_sensed, pack_stop_tick, pack_tick, sender_of,
-                                 tick_size)
+from usvfleet.fleet.wire import (CMD, CMD_FLAGS, CMD_SENSE_NEXT, CMD_TRIGGERED, MAX_MESSAGE_BYTES, pack_sensed,
+                                 pack_stop_tick, pack_tick, pack_triggers, sender_of, tick_size)
 from usvfleet.output.checkpoint import Periodic
 from usvfleet.output.record import ROWS_FILE, RunRecorder, write_summary
 

@@ -113,7 +113,7 @@ def run_vessel(fp: FleetProcess, vid: int) -> int:
     attached: bytes | None = None
     sense_count = 0  # queries
     sensed_in_step = 0  # measurements that came with the step message
-    sensed_unused = 0  # ... and were not used (senses_at was wrong; paced: a step skipped, or sent after a late command)
+    sensed_unused = 0  # ... and not used (senses_at was wrong; paced: a step skipped, or sent after a late command)
 
     def measurement_of(raw: bytes) -> RelativeMeasurement | None:
         try:
