@@ -532,10 +532,9 @@ def test_fleet_run_records_a_rerun_recording(lockstep_runs):
     summary = json.loads((out / "summary.json").read_text())
     assert rec.trigger_events == sum(summary[str(i)]["triggers"] for i in range(1, 6))
     assert rec.triggers_per_vessel == {i: summary[str(i)]["triggers"] for i in range(1, 6)}
-    # the events rode on the commands: the plant passed every one on, and no vessel sent any itself
+    # the events rode on the commands and the plant passed every one on (that a vessel may publish no
+    # statistics but its final is the ACL's: tests/test_access.py)
     assert json.loads((out / "plant.json").read_text())["trigger_events"] == rec.trigger_events
-    assert not [k for i in range(1, 6) for k in summary["processes"][f"vessel-{i}"]["declared_keys"] if "/stats/" in k
-                and not k.endswith(f"/stats/final/vessel-{i}")]
     assert rec.sim_time_min_s == 0.0 and rec.sim_time_max_s >= 9.5
     for entity in ("/map/earth/vessels", "/map/earth/leader", "/errors/norm", "/distances/actual", "/events"):
         assert entity in rec.entity_paths
